@@ -1,0 +1,45 @@
+"""Helpers shared by the tests: run an agent script's main() in-process, read its TensorBoard events."""
+
+import importlib
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+# A rollout of 512 steps, 4 minibatches, 2 epochs: a few seconds per run, every code path taken.
+SMOKE_FLAGS = ["--total-timesteps", "2048", "--num-steps", "512", "--num-minibatches", "4", "--update-epochs", "2"]
+
+
+def run_main(script: str, flags: list[str], runs_dir: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    """Run `script`.main() with these flags and return the one run directory it wrote."""
+    module = importlib.import_module(script)
+    before = set(runs_dir.iterdir()) if runs_dir.exists() else set()
+    monkeypatch.setattr(sys, "argv", [f"{script}.py", *flags, "--runs-dir", str(runs_dir)])
+    module.main()
+    (run_dir,) = set(runs_dir.iterdir()) - before
+    return run_dir
+
+
+def run_cli(script: str, flags: list[str], cwd: Path) -> subprocess.CompletedProcess:
+    """Run `python script.py flags` as a user would, from `cwd`."""
+    return subprocess.run([sys.executable, str(REPO / f"{script}.py"), *flags], cwd=cwd, capture_output=True,
+                          text=True, timeout=300, env={**os.environ, "PYTHONPATH": str(REPO)})
+
+
+def read_scalars(run_dir: Path) -> dict[str, list[tuple[int, float]]]:
+    """Every scalar tag of a run directory's event files, as (step, value) pairs in logged order."""
+    events = EventAccumulator(str(run_dir), size_guidance={"scalars": 0})
+    events.Reload()
+    return {tag: [(e.step, e.value) for e in events.Scalars(tag)] for tag in events.Tags()["scalars"]}
+
+
+def read_text(run_dir: Path) -> dict[str, str]:
+    events = EventAccumulator(str(run_dir), size_guidance={"tensors": 0})
+    events.Reload()
+    return {tag: events.Tensors(tag)[0].tensor_proto.string_val[0].decode() for tag in events.Tags()["tensors"]}

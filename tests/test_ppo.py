@@ -1,0 +1,141 @@
+"""ppo.py: its pieces (normalisation, GAE, truncation, flat parameters), an end-to-end run, seeding, bad input."""
+
+import math
+
+import numpy as np
+import pytest
+import torch
+import torch.nn as nn
+
+import ppo
+from conftest import SMOKE_FLAGS, read_scalars, read_text, run_cli, run_main
+
+PPO_TAGS = {"charts/episodic_return", "charts/episodic_length", "charts/learning_rate", "charts/SPS",
+            "losses/value_loss", "losses/policy_loss", "losses/entropy", "losses/approx_kl", "losses/clipfrac",
+            "losses/explained_variance"}
+
+
+def test_running_mean_std_matches_numpy_on_a_stream():
+    stream = np.random.default_rng(0).normal(5.0, 3.0, size=(1000, 4))
+    rms = ppo.RunningMeanStd(4)
+    for start in range(0, 1000, 7):  # uneven batches, one of them short
+        rms.update(stream[start:start + 7])
+    np.testing.assert_allclose(rms.mean, stream.mean(0), rtol=1e-6)
+    np.testing.assert_allclose(rms.var, stream.var(0), rtol=1e-4)
+
+
+def test_gae_against_hand_computation():
+    gamma, lam = 0.9, 0.5
+    rewards = np.array([[1.0], [0.0], [2.0]])
+    values = np.array([[0.5], [0.2], [0.1]])
+    dones = np.array([[False], [True], [False]])  # the first episode ends at step 1
+    next_value = np.array([0.3])
+    delta2 = 2.0 + gamma * 0.3 - 0.1
+    delta1 = 0.0 - 0.2  # terminal: no bootstrap from the next episode's first value
+    delta0 = 1.0 + gamma * 0.2 - 0.5
+    expected = [delta0 + gamma * lam * delta1, delta1, delta2]
+    advantages = ppo.compute_advantages(rewards, values, next_value, dones, gamma, lam)
+    np.testing.assert_allclose(advantages[:, 0], expected)
+
+
+def test_truncation_bootstraps_only_on_the_dense_task():
+    terminated = np.array([True, False, False, True])
+    truncated = np.array([False, True, False, True])  # the last env did both: termination wins
+    np.testing.assert_array_equal(ppo.truncation_bootstraps(terminated, truncated, episodic=False),
+                                  [False, True, False, False])
+    np.testing.assert_array_equal(ppo.truncation_bootstraps(terminated, truncated, episodic=True),
+                                  [False, False, False, False])
+
+
+def test_flat_parameters_train_exactly_like_per_tensor_adam():
+    torch.manual_seed(0)
+    reference = ppo.Agent(5, 2)
+    flat_agent = ppo.Agent(5, 2)
+    flat_agent.load_state_dict(reference.state_dict())
+    flat = ppo.flatten_parameters(flat_agent)
+    opt_ref = torch.optim.Adam(reference.parameters(), lr=1e-2, eps=1e-5)
+    opt_flat = torch.optim.Adam([flat], lr=1e-2, eps=1e-5, fused=True)
+    obs, actions = torch.randn(64, 5), torch.randn(64, 2)
+    for _ in range(5):
+        for agent, opt, params in ((reference, opt_ref, list(reference.parameters())), (flat_agent, opt_flat, [flat])):
+            loss = -agent.log_prob(obs, actions).mean() + agent.get_value(obs).pow(2).mean()
+            opt.zero_grad(set_to_none=False)
+            loss.backward()
+            nn.utils.clip_grad_norm_(params, 0.5)
+            opt.step()
+    for p_ref, p_flat in zip(reference.parameters(), flat_agent.parameters()):
+        torch.testing.assert_close(p_ref, p_flat, rtol=1e-5, atol=1e-6)
+    assert not torch.equal(reference.critic[0].weight, ppo.Agent(5, 2).critic[0].weight)  # it did train
+
+
+def test_numpy_actor_matches_torch_log_prob():
+    torch.manual_seed(0)
+    agent = ppo.Agent(11, 3)
+    with torch.no_grad():
+        agent.actor_logstd.fill_(-0.5)
+        agent.actor_mean[-1].weight.normal_()  # so the mean is not ~0
+    obs = np.random.default_rng(1).normal(size=(4000, 11)).astype(np.float32)
+    actions = ppo.sample_action(agent.numpy_actor(), obs, np.random.default_rng(2))
+    mean = agent.actor_mean(torch.from_numpy(obs)).detach().numpy()
+    z = (actions - mean) / math.exp(-0.5)
+    assert abs(z.mean()) < 0.05 and abs(z.std() - 1.0) < 0.05  # actions ~ N(mean, std) of the torch actor
+
+
+def test_end_to_end_writes_every_tag(tmp_path, monkeypatch):
+    run_dir = run_main("ppo", SMOKE_FLAGS, tmp_path, monkeypatch)
+    assert run_dir.name.startswith("Hopper-v5__ppo__1__")
+    scalars = read_scalars(run_dir)
+    assert PPO_TAGS <= set(scalars)
+    assert [step for step, _ in scalars["charts/SPS"]] == [512, 1024, 1536, 2048]
+    returns = [value for _, value in scalars["charts/episodic_return"]]
+    assert returns and all(math.isfinite(r) and r > 0 for r in returns)
+    lrs = [value for _, value in scalars["charts/learning_rate"]]
+    assert lrs == pytest.approx([3e-4, 2.25e-4, 1.5e-4, 0.75e-4])  # annealed linearly
+    assert "|episodic|True|" in read_text(run_dir)["hyperparameters/text_summary"]
+
+
+def test_same_seed_gives_identical_numbers_and_another_seed_does_not(tmp_path, monkeypatch):
+    first, second, other = (read_scalars(run_main("ppo", SMOKE_FLAGS + ["--seed", seed], tmp_path, monkeypatch))
+                            for seed in ("7", "7", "8"))
+    for tag in ("charts/episodic_return", "losses/value_loss", "losses/policy_loss", "losses/approx_kl"):
+        assert first[tag] == second[tag]
+    assert first["charts/episodic_return"] != other["charts/episodic_return"]
+
+
+def test_dense_task_logs_the_same_kind_of_return(tmp_path, monkeypatch):
+    scalars = read_scalars(run_main("ppo", SMOKE_FLAGS + ["--no-episodic"], tmp_path, monkeypatch))
+    assert PPO_TAGS <= set(scalars)
+
+
+@pytest.mark.parametrize("flags, message", [
+    (["--env", "Hoper-v5"], "unknown --env 'Hoper-v5'; did you mean Hopper-v5"),
+    (["--env", "CartPole-v1"], "--env CartPole-v1 has a Discrete action space; only Box"),
+    (["--num-steps", "0"], "--num-steps must be > 0, got 0"),
+    (["--num-envs", "-2"], "--num-envs must be > 0, got -2"),
+    (["--num-minibatches", "0"], "--num-minibatches must be > 0, got 0"),
+    (["--update-epochs", "0"], "--update-epochs must be > 0, got 0"),
+    (["--total-timesteps", "-5"], "--total-timesteps must be > 0, got -5"),
+    (["--learning-rate", "0"], "--learning-rate must be > 0, got 0.0"),
+    (["--num-minibatches", "3"], "is not divisible by --num-minibatches 3"),
+    (["--total-timesteps", "1000"], "--total-timesteps 1000 is less than one rollout"),
+    (["--gamma", "1.5"], "--gamma must be in (0, 1], got 1.5"),
+    (["--gae-lambda", "-0.1"], "--gae-lambda must be in [0, 1], got -0.1"),
+    (["--ent-coef", "-1"], "--ent-coef must be >= 0, got -1.0"),
+    (["--target-kl", "0"], "--target-kl must be > 0, got 0.0"),
+    (["--bogus-flag", "3"], "unrecognized arguments: --bogus-flag 3"),
+])
+def test_bad_input_is_a_one_line_error(flags, message, tmp_path, monkeypatch):
+    monkeypatch.setattr("sys.argv", ["ppo.py", *flags, "--runs-dir", str(tmp_path)])
+    with pytest.raises(SystemExit) as exit_info:
+        ppo.main()
+    text = str(exit_info.value.code)
+    assert message in text and "\n" not in text
+    assert not list(tmp_path.iterdir())  # nothing was written
+
+
+def test_bad_input_from_the_command_line_exits_non_zero_without_traceback(tmp_path):
+    for flags in (["--env", "Nope-v0"], ["--num-steps", "notanumber"]):
+        result = run_cli("ppo", flags, tmp_path)
+        assert result.returncode != 0
+        assert "Traceback" not in result.stderr and "--" in result.stderr
+    assert not (tmp_path / "runs").exists()
