@@ -157,6 +157,31 @@ class RunningMeanStd:
         self.mean, self.count = new_mean, total
 
 
+class ReturnScaler:
+    """Divide a reward stream by the running std of its discounted return (CleanRL's NormalizeReward),
+    once per rollout: the statistics take in the rollout's returns, then divide all its rewards.
+
+    An episodic reward is one spike of the size of a whole episode's return (hundreds to thousands),
+    which would swamp the value loss unscaled; one global divisor keeps the ranking of episodes. The
+    scaled spike is about sqrt(episode length), so unlike CleanRL we do not clip it at 10: that would
+    give every episode longer than ~100 steps the same reward and erase the signal that ranks them.
+    """
+
+    def __init__(self, num_envs: int, gamma: float):
+        self.return_rms = RunningMeanStd()
+        self.discounted_return = np.zeros(num_envs)
+        self.gamma = gamma
+
+    def __call__(self, rewards: np.ndarray, dones: np.ndarray) -> np.ndarray:
+        returns = np.zeros_like(rewards)
+        for step in range(len(rewards)):
+            self.discounted_return = self.discounted_return * self.gamma + rewards[step]
+            returns[step] = self.discounted_return
+            self.discounted_return[dones[step]] = 0.0
+        self.return_rms.update(returns.reshape(-1))
+        return rewards / np.sqrt(self.return_rms.var + 1e-8)
+
+
 def layer_init(layer: nn.Linear, std: float = np.sqrt(2), bias_const: float = 0.0) -> nn.Linear:
     torch.nn.init.orthogonal_(layer.weight, std)
     torch.nn.init.constant_(layer.bias, bias_const)
@@ -310,13 +335,8 @@ def main() -> None:
     def normalize(raw_obs: np.ndarray) -> np.ndarray:
         return np.clip((raw_obs - obs_rms.mean) / np.sqrt(obs_rms.var + 1e-8), -10, 10).astype(np.float32)
 
-    # Reward scaling (CleanRL's NormalizeReward): rewards are divided by the running std of the
-    # discounted return. An episodic reward is one spike of the size of a whole episode's return
-    # (hundreds to thousands), which would swamp the value loss unscaled. The scaled spike is about
-    # sqrt(episode length), so unlike CleanRL we do not clip it at 10: that would give every episode
-    # longer than ~100 steps the same reward and erase the signal that ranks them.
-    return_rms = RunningMeanStd()
-    discounted_return = np.zeros(args.num_envs)
+    # Reward scaling (CleanRL's NormalizeReward): see ReturnScaler.
+    reward_scaler = ReturnScaler(args.num_envs, args.gamma)
 
     obs_buf = np.zeros((args.num_steps, args.num_envs, obs_dim), dtype=np.float32)
     actions_buf = np.zeros((args.num_steps, args.num_envs, act_dim), dtype=np.float32)
@@ -360,15 +380,7 @@ def main() -> None:
                     writer.add_scalar("charts/episodic_return", episode["r"][env_idx], global_step)
                     writer.add_scalar("charts/episodic_length", episode["l"][env_idx], global_step)
 
-        # Reward scaling, once per rollout: the running std of the discounted return takes in this
-        # rollout's returns, then divides all its rewards.
-        returns_stream = np.zeros_like(rewards_buf)
-        for step in range(args.num_steps):
-            discounted_return = discounted_return * args.gamma + rewards_buf[step]
-            returns_stream[step] = discounted_return
-            discounted_return[dones_buf[step]] = 0.0
-        return_rms.update(returns_stream.reshape(-1))
-        scaled_rewards = rewards_buf / np.sqrt(return_rms.var + 1e-8)
+        scaled_rewards = reward_scaler(rewards_buf, dones_buf)
 
         # Values and log-probs of the whole rollout in one batch, from the networks that acted.
         b_obs = torch.from_numpy(obs_buf.reshape(-1, obs_dim))

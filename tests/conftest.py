@@ -43,3 +43,15 @@ def read_text(run_dir: Path) -> dict[str, str]:
     events = EventAccumulator(str(run_dir), size_guidance={"tensors": 0})
     events.Reload()
     return {tag: events.Tensors(tag)[0].tensor_proto.string_val[0].decode() for tag in events.Tags()["tensors"]}
+
+
+def assert_one_line_error(script: str, flags: list[str], message: str, runs_dir: Path,
+                          monkeypatch: pytest.MonkeyPatch) -> None:
+    """`script`.main() with these flags must stop with a one-line error containing `message`, writing nothing."""
+    module = importlib.import_module(script)
+    monkeypatch.setattr(sys, "argv", [f"{script}.py", *flags, "--runs-dir", str(runs_dir)])
+    with pytest.raises(SystemExit) as exit_info:
+        module.main()
+    text = str(exit_info.value.code)
+    assert message in text and "\n" not in text
+    assert not runs_dir.exists() or not list(runs_dir.iterdir())

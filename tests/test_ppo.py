@@ -8,7 +8,7 @@ import torch
 import torch.nn as nn
 
 import ppo
-from conftest import SMOKE_FLAGS, read_scalars, read_text, run_cli, run_main
+from conftest import SMOKE_FLAGS, assert_one_line_error, read_scalars, read_text, run_cli, run_main
 
 PPO_TAGS = {"charts/episodic_return", "charts/episodic_length", "charts/learning_rate", "charts/SPS",
             "losses/value_loss", "losses/policy_loss", "losses/entropy", "losses/approx_kl", "losses/clipfrac",
@@ -125,12 +125,8 @@ def test_dense_task_logs_the_same_kind_of_return(tmp_path, monkeypatch):
     (["--bogus-flag", "3"], "unrecognized arguments: --bogus-flag 3"),
 ])
 def test_bad_input_is_a_one_line_error(flags, message, tmp_path, monkeypatch):
-    monkeypatch.setattr("sys.argv", ["ppo.py", *flags, "--runs-dir", str(tmp_path)])
-    with pytest.raises(SystemExit) as exit_info:
-        ppo.main()
-    text = str(exit_info.value.code)
-    assert message in text and "\n" not in text
-    assert not list(tmp_path.iterdir())  # nothing was written
+    assert_one_line_error("ppo", flags, message, tmp_path, monkeypatch)
+
 
 
 def test_bad_input_from_the_command_line_exits_non_zero_without_traceback(tmp_path):

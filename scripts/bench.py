@@ -1,0 +1,72 @@
+"""Benchmark: the raw environment step rate and each agent script's SPS and peak memory, in one run.
+
+    python scripts/bench.py                      # Hopper-v5, 40,960 steps per script
+    python scripts/bench.py --steps 102400 --env Walker2d-v5
+
+Each script runs as a user would run it (its default hyper-parameters, one torch thread), one at a
+time, so the figures are comparable with each other and with the raw rate measured in the same run.
+SPS is the script's own final `charts/SPS` figure (steps / seconds since its loop started); peak RSS
+is the child process's maximum resident set size. A benchmark, not a test: it asserts nothing.
+"""
+
+import argparse
+import os
+import re
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+AGENTS = ["ppo.py", "ppo_rnd.py", "ppo_gasil.py", "ee_ppo.py"]
+
+
+def raw_step_rate(env_id: str, steps: int) -> float:
+    """Steps per second of the bare task with uniformly random actions (resets included)."""
+    env = gym.make(env_id)
+    env.reset(seed=0)
+    actions = np.random.default_rng(0).uniform(env.action_space.low, env.action_space.high,
+                                               (steps, *env.action_space.shape)).astype(np.float32)
+    start = time.perf_counter()
+    for action in actions:
+        _, _, terminated, truncated, _ = env.step(action)
+        if terminated or truncated:
+            env.reset()
+    return steps / (time.perf_counter() - start)
+
+
+def run_agent(script: str, env_id: str, steps: int, runs_dir: str) -> tuple[int, float]:
+    """Run one agent script; return its final SPS and its peak RSS in MB."""
+    process = subprocess.Popen([sys.executable, str(REPO / script), "--env", env_id, "--total-timesteps",
+                                str(steps), "--runs-dir", runs_dir], cwd=REPO, stdout=subprocess.PIPE,
+                               stderr=subprocess.STDOUT, text=True)
+    output = process.stdout.read()
+    _, status, usage = os.wait4(process.pid, 0)
+    if status != 0:
+        sys.exit(f"error: {script} failed:\n{output}")
+    return int(re.findall(r"SPS\s+(\d+)", output)[-1]), usage.ru_maxrss / 1024  # ru_maxrss is in KiB on Linux
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--env", default="Hopper-v5")
+    parser.add_argument("--steps", type=int, default=40_960, help="environment steps per agent script")
+    parser.add_argument("--agents", nargs="+", default=[a for a in AGENTS if (REPO / a).exists()])
+    args = parser.parse_args()
+
+    raw = raw_step_rate(args.env, args.steps)
+    print(f"{args.env}, {args.steps} steps per script, {os.cpu_count()} CPUs")
+    print(f"| what | SPS | ratio to raw env | peak RSS (MB) |\n|---|---|---|---|")
+    print(f"| raw env step, random actions | {raw:.0f} | 1.00 | |")
+    with tempfile.TemporaryDirectory() as runs_dir:
+        for script in args.agents:
+            sps, rss = run_agent(script, args.env, args.steps, runs_dir)
+            print(f"| {script} | {sps} | {sps / raw:.2f} | {rss:.0f} |", flush=True)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,92 @@
+"""ppo_rnd.py: the RND bonus, its normalisation, the fixed target, an end-to-end run, seeding, bad input."""
+
+import numpy as np
+import pytest
+import torch
+
+import ppo_rnd
+from conftest import SMOKE_FLAGS, assert_one_line_error, read_scalars, run_main
+from test_ppo import PPO_TAGS
+
+RND_TAGS = PPO_TAGS | {"charts/intrinsic_reward", "charts/intrinsic_reward_raw", "losses/rnd_loss"}
+
+
+def test_trained_states_get_a_much_smaller_bonus_than_unseen_ones_and_the_target_stays_fixed():
+    torch.manual_seed(0)
+    target = ppo_rnd.rnd_network(6, 16).requires_grad_(False)
+    predictor = ppo_rnd.rnd_network(6, 16)
+    target_before = [p.clone() for p in target.parameters()]
+    optimizer = torch.optim.Adam(predictor.parameters(), lr=1e-3)
+    rng = np.random.default_rng(0)
+    seen = torch.from_numpy(rng.normal(-1.0, 0.3, (512, 6)).astype(np.float32))
+    unseen = torch.from_numpy(rng.normal(1.5, 0.3, (512, 6)).astype(np.float32))
+    bonus_before = ppo_rnd.rnd_bonus(predictor, target, seen).mean()
+    for _ in range(40):
+        ppo_rnd.train_predictor(predictor, target, optimizer, seen, epochs=5, num_minibatches=4, update_proportion=0.5)
+    seen_bonus = ppo_rnd.rnd_bonus(predictor, target, seen).mean()
+    unseen_bonus = ppo_rnd.rnd_bonus(predictor, target, unseen).mean()
+    assert seen_bonus < 0.1 * bonus_before
+    assert seen_bonus < 0.1 * unseen_bonus
+    for before, after in zip(target_before, target.parameters()):
+        assert torch.equal(before, after)
+
+
+def test_bonus_is_the_squared_prediction_error():
+    torch.manual_seed(0)
+    target, predictor = ppo_rnd.rnd_network(3, 4), ppo_rnd.rnd_network(3, 4)
+    x = torch.randn(5, 3)
+    expected = ((predictor(x) - target(x)) ** 2).sum(1).detach()
+    torch.testing.assert_close(ppo_rnd.rnd_bonus(predictor, target, x), expected)
+
+
+def test_update_proportion_limits_the_samples_each_step_trains_on():
+    torch.manual_seed(0)
+    target, predictor = ppo_rnd.rnd_network(3, 4), ppo_rnd.rnd_network(3, 4)
+    sizes = []
+    predictor.register_forward_hook(lambda module, inputs, output: sizes.append(len(inputs[0])))
+    optimizer = torch.optim.Adam(predictor.parameters())
+    ppo_rnd.train_predictor(predictor, target, optimizer, torch.randn(400, 3), epochs=2, num_minibatches=4,
+                            update_proportion=0.25)
+    assert sizes == [25] * 8  # 2 epochs x 4 minibatches of 100, each training on 25
+
+
+def test_bonus_normalisation_on_a_hand_made_stream():
+    """The bonus is divided by the running std of its discounted return; no mean is subtracted."""
+    scaler = ppo_rnd.ReturnScaler(num_envs=1, gamma=0.5)
+    bonus = np.array([[2.0], [2.0], [2.0], [2.0]])
+    dones = np.array([[False], [True], [False], [False]])
+    returns = np.array([2.0, 3.0, 2.0, 3.0])  # 2, 2*0.5+2, reset, 2, 3
+    # the statistics start from variance 1 with weight 1e-4, as Gymnasium's do
+    count = 1e-4 + 4
+    var = (1e-4 * 1.0 + 4 * returns.var() + returns.mean() ** 2 * 1e-4 * 4 / count) / count
+    np.testing.assert_allclose(scaler(bonus, dones), bonus / np.sqrt(var + 1e-8))
+    assert np.all(scaler(bonus, dones) > 0)  # no mean subtraction: a positive bonus stays positive
+
+
+def test_end_to_end_writes_every_tag(tmp_path, monkeypatch):
+    scalars = read_scalars(run_main("ppo_rnd", SMOKE_FLAGS, tmp_path, monkeypatch))
+    assert RND_TAGS <= set(scalars)
+    raw = [value for _, value in scalars["charts/intrinsic_reward_raw"]]
+    assert all(value > 0 for value in raw)
+    losses = [value for _, value in scalars["losses/rnd_loss"]]
+    assert losses[-1] < losses[0]  # the predictor learns
+
+
+def test_same_seed_gives_identical_numbers(tmp_path, monkeypatch):
+    first, second = (read_scalars(run_main("ppo_rnd", SMOKE_FLAGS + ["--seed", "3"], tmp_path, monkeypatch))
+                     for _ in range(2))
+    for tag in ("charts/episodic_return", "charts/intrinsic_reward", "losses/rnd_loss", "losses/value_loss"):
+        assert first[tag] == second[tag]
+
+
+@pytest.mark.parametrize("flags, message", [
+    (["--rnd-coef", "-1"], "--rnd-coef must be >= 0, got -1.0"),
+    (["--rnd-lr", "0"], "--rnd-lr must be > 0, got 0.0"),
+    (["--rnd-output-dim", "0"], "--rnd-output-dim must be > 0, got 0"),
+    (["--update-proportion", "1.5"], "--update-proportion must be in (0, 1], got 1.5"),
+    (["--update-proportion", "0"], "--update-proportion must be in (0, 1], got 0.0"),
+    (["--rnd-num-minibatches", "0"], "--rnd-num-minibatches must be > 0, got 0"),
+    (["--env", "CartPole-v1"], "only Box"),
+])
+def test_bad_input_is_a_one_line_error(flags, message, tmp_path, monkeypatch):
+    assert_one_line_error("ppo_rnd", flags, message, tmp_path, monkeypatch)
