@@ -1,0 +1,770 @@
+"""Explore-then-Exploit (EE): PPO whose reward switches between RND exploration and GASIL self-imitation.
+
+The reward is the interpolation of Eq. (7) of the paper,
+
+    r = (1 - nu) * r_im + nu * (r_ext + r_exp),    nu in {0, 1},
+
+with the imitation bonus r_im = -log D(s, a) of GASIL (Sec. 3.2; D, the top-k buffer and its training
+as in ppo_gasil.py) and the exploration bonus r_exp = ||f^(s') - f(s')||^2 of RND (Sec. 3.3; as in
+ppo_rnd.py). nu is a function of the global step, set by --schedule (Sec. 4):
+  - interval:  a square wave of period T (--period, 1e6) and duty cycle d (--duty, 0.25): nu = 1 for the
+               first d*T steps of each period, 0 for the rest (Fig. 1);
+  - first_exp: nu = 1 for the first --explore-steps (3e5) steps, then 0 (Fig. 2);
+  - direct:    the Sec. 5.4 ablation, no stages: r = alpha*r_im + (1 - alpha)*r_ext + beta*r_exp.
+In the exploration stage (nu = 1) imitation has no effect at all; in the self-imitation stage (nu = 0)
+the reward is r_im alone. The buffer is ranked by the external return only (Sec. 4). --explore-mode
+gives the Fig. 4 ablations of the exploration stage: rnd (r_ext + r_exp), none (r_ext only), random
+(uniformly random actions). nu is computed for every transition from its own global step.
+
+Choices where the paper is silent, each said again at its line:
+  - the RND predictor and the discriminator train in both stages, so each is ready at a switch (D keeps
+    tracking the current policy; the predictor keeps tracking what has been visited);
+  - every reward term is divided by the running std of its own discounted return (ReturnScaler) before
+    Eq. (7) mixes them, so the terms it adds have one scale;
+  - random mode: transitions whose action was drawn at random are left out of the PPO update (policy and
+    value loss): the policy-gradient estimator of Eq. (1) needs a ~ pi(.|s), and PPO's ratio against a
+    uniform behaviour would not be a sound surrogate. Their episodes still fill the buffer and train D
+    and the predictor, which is what the random stage is for;
+  - the default run is 3e6 steps: three periods of the interval schedule, so its curve shows the
+    repeated drops and recoveries of Fig. 3.
+The PPO core is ppo.py's, word for word, but for the mask of random mode. The hyper-parameters are
+ppo.py's (the paper's Table 2 is not available); GASIL's alpha is not used by EE (Sec. 5.1).
+"""
+import difflib
+import os
+import random
+import sys
+import time
+from collections import deque
+from dataclasses import dataclass
+from typing import Literal
+
+import gymnasium as gym
+import numpy as np
+import torch
+import torch.nn as nn
+import tyro
+from torch.utils.tensorboard import SummaryWriter
+
+from wrappers import EpisodicReward
+
+
+@dataclass
+class Args:
+    exp_name: str = os.path.basename(__file__)[: -len(".py")]
+    """the name of this experiment (part of the run directory's name)"""
+    seed: int = 1
+    """seed of the experiment (python, numpy, torch and the environments)"""
+    track: bool = False
+    """if toggled, also log to Weights and Biases (needs `pip install wandb`)"""
+    wandb_project_name: str = "ee-rl"
+    """the W&B project name"""
+    wandb_entity: str | None = None
+    """the W&B entity (team)"""
+    runs_dir: str = "runs"
+    """TensorBoard logs go to {runs_dir}/{env}__{exp_name}__{seed}__{unix time}"""
+    torch_threads: int = 1
+    """torch CPU threads; 1 is fastest and stable for 64-unit MLPs (2 stalls at random on 2 cores)"""
+
+    # Algorithm specific arguments
+    env: str = "Hopper-v5"
+    """the Gymnasium id of the task (MuJoCo v5: Hopper, Walker2d, HalfCheetah, Swimmer, Ant, Humanoid)"""
+    episodic: bool = True
+    """pay the episode's summed reward at its last step and 0 elsewhere (the paper's task, Sec. 5.1)"""
+    total_timesteps: int = 3_000_000
+    """total environment steps of the run (3 periods of the interval schedule)"""
+    learning_rate: float = 3e-4
+    """the Adam learning rate"""
+    num_envs: int = 1
+    """the number of parallel environments (SyncVectorEnv)"""
+    num_steps: int = 2048
+    """the number of steps per environment in each rollout"""
+    anneal_lr: bool = True
+    """anneal the learning rate linearly to 0 over the run"""
+    gamma: float = 0.99
+    """the discount factor"""
+    gae_lambda: float = 0.95
+    """the lambda of generalised advantage estimation"""
+    num_minibatches: int = 32
+    """the number of minibatches each epoch splits the rollout into"""
+    update_epochs: int = 10
+    """the number of passes over the rollout per update"""
+    norm_adv: bool = True
+    """normalise the advantages within each minibatch"""
+    clip_coef: float = 0.2
+    """the surrogate clipping coefficient"""
+    clip_vloss: bool = True
+    """clip the value loss as in the PPO paper's reference code"""
+    ent_coef: float = 0.0
+    """the weight of the entropy bonus"""
+    vf_coef: float = 0.5
+    """the weight of the value loss"""
+    max_grad_norm: float = 0.5
+    """the maximum global norm of the gradient"""
+    target_kl: float | None = None
+    """stop an update's epochs early once the approximate KL exceeds this"""
+
+    # EE arguments (Sec. 4, 5.3, 5.4)
+    schedule: Literal["interval", "first_exp", "direct"] = "interval"
+    """how nu is set: a square wave, exploration first, or the direct-mixing ablation (no stages)"""
+    period: int = 1_000_000
+    """interval: the square wave's period T in steps"""
+    duty: float = 0.25
+    """interval: the duty cycle d, the fraction of each period spent exploring (nu = 1)"""
+    explore_steps: int = 300_000
+    """first_exp: the steps spent exploring before self-imitation for the rest of the run"""
+    explore_mode: Literal["rnd", "none", "random"] = "rnd"
+    """the exploration stage: r_ext + r_exp (rnd), r_ext alone (none), or uniformly random actions (random)"""
+    direct_alpha: float = 0.8
+    """direct: the weight alpha of r_im, and 1 - alpha of r_ext (0.8 in Sec. 5.4)"""
+    beta: float = 1.0
+    """direct: the weight beta of r_exp (Sec. 5.4 sweeps 1, 2, 4, 8, 16)"""
+
+    # GASIL arguments
+    buffer_size: int = 10
+    """k, the number of best episodes kept (GASIL's top-k buffer; 10 as peers use)"""
+    disc_lr: float = 3e-4
+    """the discriminator's Adam learning rate"""
+    disc_epochs: int = 2
+    """passes over the rollout's pairs that train the discriminator each iteration"""
+    disc_num_minibatches: int = 4
+    """discriminator minibatches per epoch; each pairs policy samples with as many buffer samples"""
+
+    # RND arguments
+    rnd_coef: float = 1.0
+    """the weight of the normalised exploration bonus r_exp (1 in Eq. 7)"""
+    rnd_lr: float = 1e-4
+    """the predictor's Adam learning rate (the reference RND's 1e-4)"""
+    rnd_output_dim: int = 64
+    """k, the size of the target's and predictor's output embedding"""
+    update_proportion: float = 0.25
+    """the fraction of each predictor minibatch used to train it (the reference RND's 0.25)"""
+    rnd_num_minibatches: int = 4
+    """predictor minibatches per epoch (it trains for --update-epochs epochs); fewer and larger than PPO's:
+    a regression batches well, and 64-sample minibatches would cost ~30% SPS"""
+
+
+
+def check_args(args: Args) -> None:
+    """Stop with a one-line error naming the first bad value, before anything is built."""
+    for flag in ("total_timesteps", "num_envs", "num_steps", "num_minibatches", "update_epochs",
+                 "torch_threads", "learning_rate", "clip_coef", "max_grad_norm",
+                 "buffer_size", "disc_lr", "disc_epochs", "disc_num_minibatches",
+                 "rnd_lr", "rnd_output_dim", "rnd_num_minibatches", "period"):
+        if not getattr(args, flag) > 0:
+            sys.exit(f"error: --{flag.replace('_', '-')} must be > 0, got {getattr(args, flag)}")
+    for flag in ("ent_coef", "vf_coef", "rnd_coef", "beta", "explore_steps"):
+        if not getattr(args, flag) >= 0:
+            sys.exit(f"error: --{flag.replace('_', '-')} must be >= 0, got {getattr(args, flag)}")
+    if not 0 < args.gamma <= 1:
+        sys.exit(f"error: --gamma must be in (0, 1], got {args.gamma}")
+    if not 0 <= args.gae_lambda <= 1:
+        sys.exit(f"error: --gae-lambda must be in [0, 1], got {args.gae_lambda}")
+    if args.target_kl is not None and not args.target_kl > 0:
+        sys.exit(f"error: --target-kl must be > 0, got {args.target_kl}")
+    for flag in ("duty", "direct_alpha"):
+        if not 0 <= getattr(args, flag) <= 1:
+            sys.exit(f"error: --{flag.replace('_', '-')} must be in [0, 1], got {getattr(args, flag)}")
+    if not 0 < args.update_proportion <= 1:
+        sys.exit(f"error: --update-proportion must be in (0, 1], got {args.update_proportion}")
+    if args.schedule == "direct" and args.explore_mode != "rnd":
+        sys.exit(f"error: --explore-mode {args.explore_mode} needs an exploration stage; the direct schedule "
+                 "has none (use --schedule interval or first_exp)")
+    batch_size = args.num_envs * args.num_steps
+    if args.rnd_num_minibatches > batch_size:
+        sys.exit(f"error: --rnd-num-minibatches {args.rnd_num_minibatches} is more than the batch "
+                 f"(--num-envs x --num-steps = {batch_size})")
+    if args.disc_num_minibatches > batch_size:
+        sys.exit(f"error: --disc-num-minibatches {args.disc_num_minibatches} is more than the batch "
+                 f"(--num-envs x --num-steps = {batch_size})")
+    if batch_size % args.num_minibatches:
+        sys.exit(f"error: the batch (--num-envs x --num-steps = {batch_size}) is not divisible by "
+                 f"--num-minibatches {args.num_minibatches}")
+    if args.total_timesteps < batch_size:
+        sys.exit(f"error: --total-timesteps {args.total_timesteps} is less than one rollout "
+                 f"(--num-envs x --num-steps = {batch_size})")
+    if args.env not in gym.registry:
+        close = difflib.get_close_matches(args.env, list(gym.registry), n=3, cutoff=0.6)
+        hint = f"; did you mean {' or '.join(close)}?" if close else "; see gymnasium.registry for ids"
+        sys.exit(f"error: unknown --env {args.env!r}{hint}")
+
+
+def make_env(env_id: str, episodic: bool):
+    def thunk():
+        env = gym.make(env_id)
+        # Below the episodic wrapper, so the logged episode return is the true external (dense) sum.
+        env = gym.wrappers.RecordEpisodeStatistics(env)
+        if episodic:
+            env = EpisodicReward(env)
+        return env
+
+    return thunk
+
+
+def check_spaces(envs: gym.vector.VectorEnv, env_id: str) -> None:
+    """This agent is for continuous control: a flat Box observation and a Box action."""
+    obs_space, act_space = envs.single_observation_space, envs.single_action_space
+    if not isinstance(act_space, gym.spaces.Box):
+        sys.exit(f"error: --env {env_id} has a {type(act_space).__name__} action space; only Box "
+                 "(continuous) actions are supported")
+    if not (isinstance(obs_space, gym.spaces.Box) and len(obs_space.shape) == 1):
+        sys.exit(f"error: --env {env_id} has observation space {obs_space}; only flat Box "
+                 "observations are supported")
+
+
+class RunningMeanStd:
+    """Running mean and variance of a stream, merged batch by batch (the batch form of Welford's
+    update: the same statistics as Gymnasium's normalisation wrappers, in fewer numpy calls)."""
+
+    def __init__(self, shape=()):
+        self.mean = np.zeros(shape)
+        self.var = np.ones(shape)
+        self.count = 1e-4
+
+    def update(self, batch: np.ndarray) -> None:
+        total = self.count + batch.shape[0]
+        new_mean = self.mean + (batch.mean(0) - self.mean) * (batch.shape[0] / total)
+        self.var = (self.var * self.count + ((batch - self.mean) * (batch - new_mean)).sum(0)) / total
+        self.mean, self.count = new_mean, total
+
+
+class ReturnScaler:
+    """Divide a reward stream by the running std of its discounted return (CleanRL's NormalizeReward),
+    once per rollout: the statistics take in the rollout's returns, then divide all its rewards.
+
+    An episodic reward is one spike of the size of a whole episode's return (hundreds to thousands),
+    which would swamp the value loss unscaled; one global divisor keeps the ranking of episodes. The
+    scaled spike is about sqrt(episode length), so unlike CleanRL we do not clip it at 10: that would
+    give every episode longer than ~100 steps the same reward and erase the signal that ranks them.
+    """
+
+    def __init__(self, num_envs: int, gamma: float):
+        self.return_rms = RunningMeanStd()
+        self.discounted_return = np.zeros(num_envs)
+        self.gamma = gamma
+
+    def __call__(self, rewards: np.ndarray, dones: np.ndarray) -> np.ndarray:
+        returns = np.zeros_like(rewards)
+        for step in range(len(rewards)):
+            self.discounted_return = self.discounted_return * self.gamma + rewards[step]
+            returns[step] = self.discounted_return
+            self.discounted_return[dones[step]] = 0.0
+        self.return_rms.update(returns.reshape(-1))
+        return rewards / np.sqrt(self.return_rms.var + 1e-8)
+
+
+class TopKBuffer:
+    """GASIL's good-trajectory buffer B (Sec. 3.2): the k best complete episodes seen so far, ranked by
+    their external return R = sum_t r_ext (Sec. 4: never by a bonus), each stored as its (s, a) pairs.
+
+    A new episode enters a full buffer only if it beats the worst one held, which it replaces (among
+    episodes tied for worst, the oldest); so an episode that only ties the worst does not enter. Memory
+    is bounded by k x the longest episode.
+    """
+
+    def __init__(self, k: int):
+        self.k = k
+        self.episodes: list[tuple[float, np.ndarray, np.ndarray]] = []  # (return, obs, actions)
+        self.obs = self.actions = None  # all held pairs, concatenated for sampling
+
+    def offer(self, episode_return: float, obs: np.ndarray, actions: np.ndarray) -> bool:
+        if len(self.episodes) == self.k:
+            worst = min(range(self.k), key=lambda i: self.episodes[i][0])  # first minimum = oldest
+            if not episode_return > self.episodes[worst][0]:
+                return False
+            del self.episodes[worst]
+        self.episodes.append((float(episode_return), obs.astype(np.float32), actions.astype(np.float32)))
+        self.obs = np.concatenate([episode_obs for _, episode_obs, _ in self.episodes])
+        self.actions = np.concatenate([episode_actions for _, _, episode_actions in self.episodes])
+        return True
+
+    @property
+    def returns(self) -> list[float]:
+        return [episode_return for episode_return, _, _ in self.episodes]
+
+
+def finished_episodes(unfinished: list, obs: np.ndarray, actions: np.ndarray, dones: np.ndarray):
+    """Cut one env's rollout (steps first) at its episode ends and yield (last step, obs, actions) of each
+    complete episode. `unfinished` holds the pieces of the episode that earlier rollouts left open: it is
+    stitched in front of this rollout's first episode, and this rollout's open tail is left in it."""
+    start = 0
+    for end in np.flatnonzero(dones) + 1:
+        unfinished.append((obs[start:end], actions[start:end]))
+        yield end - 1, np.concatenate([o for o, _ in unfinished]), np.concatenate([a for _, a in unfinished])
+        unfinished.clear()
+        start = end
+    if start < len(dones):
+        unfinished.append((obs[start:].copy(), actions[start:].copy()))  # the rollout buffers get reused
+
+
+def layer_init(layer: nn.Linear, std: float = np.sqrt(2), bias_const: float = 0.0) -> nn.Linear:
+    torch.nn.init.orthogonal_(layer.weight, std)
+    torch.nn.init.constant_(layer.bias, bias_const)
+    return layer
+
+
+LOG_SQRT_2PI = 0.5 * np.log(2 * np.pi)
+
+
+class Agent(nn.Module):
+    def __init__(self, obs_dim: int, act_dim: int):
+        super().__init__()
+        self.critic = nn.Sequential(
+            layer_init(nn.Linear(obs_dim, 64)), nn.Tanh(),
+            layer_init(nn.Linear(64, 64)), nn.Tanh(),
+            layer_init(nn.Linear(64, 1), std=1.0),
+        )
+        self.actor_mean = nn.Sequential(
+            layer_init(nn.Linear(obs_dim, 64)), nn.Tanh(),
+            layer_init(nn.Linear(64, 64)), nn.Tanh(),
+            layer_init(nn.Linear(64, act_dim), std=0.01),
+        )
+        self.actor_logstd = nn.Parameter(torch.zeros(act_dim))
+
+    def get_value(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.critic(obs).squeeze(-1)
+
+    def log_prob(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        # The diagonal Gaussian's log-density written out: torch.distributions costs more than the maths.
+        z = (action - self.actor_mean(obs)) * torch.exp(-self.actor_logstd)
+        return (-0.5 * z.pow(2) - self.actor_logstd - LOG_SQRT_2PI).sum(-1)
+
+    def entropy(self) -> torch.Tensor:
+        # The log-std does not depend on the state, so neither does the entropy.
+        return (self.actor_logstd + 0.5 + LOG_SQRT_2PI).sum()
+
+    def numpy_actor(self) -> list[np.ndarray]:
+        """The actor's parameters as numpy arrays that share the tensors' memory (no copy)."""
+        params = [p for layer in self.actor_mean if isinstance(layer, nn.Linear) for p in (layer.weight, layer.bias)]
+        return [p.detach().numpy() for p in params] + [self.actor_logstd.detach().numpy()]
+
+
+def flatten_parameters(module: nn.Module) -> nn.Parameter:
+    """Move all of a module's parameters, and their gradients, into one flat tensor each.
+
+    Each layer's tensors become views into the flat ones, so the maths is unchanged, but gradient
+    clipping and Adam then take one op on one tensor instead of one per layer tensor: ~15% less
+    update time for these small networks. Train the returned parameter (its .grad is the flat gradient);
+    zero it with zero_grad(set_to_none=False) so that the views stay in place.
+    """
+    params = list(module.parameters())
+    flat = nn.Parameter(torch.cat([p.detach().reshape(-1) for p in params]))
+    flat.grad = torch.zeros_like(flat)
+    offset = 0
+    for p in params:
+        p.data = flat.data[offset:offset + p.numel()].view_as(p)
+        p.grad = flat.grad[offset:offset + p.numel()].view_as(p)
+        offset += p.numel()
+    return flat
+
+
+def sample_action(actor: list[np.ndarray], obs: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Draw a ~ N(mean(obs), std) with the numpy copy of the actor (the rollout's hot path)."""
+    w1, b1, w2, b2, w3, b3, logstd = actor
+    hidden = np.tanh(np.tanh(obs @ w1.T + b1) @ w2.T + b2)
+    mean = hidden @ w3.T + b3
+    return mean + np.exp(logstd) * rng.standard_normal(mean.shape, dtype=np.float32)
+
+
+def rnd_network(obs_dim: int, output_dim: int) -> nn.Sequential:
+    """The target f and the predictor f^ share this 2x64 shape (Sec. 5.1); each gets its own random init."""
+    return nn.Sequential(
+        layer_init(nn.Linear(obs_dim, 64)), nn.ReLU(),
+        layer_init(nn.Linear(64, 64)), nn.ReLU(),
+        layer_init(nn.Linear(64, output_dim)),
+    )
+
+
+def rnd_input(raw_obs: np.ndarray, rnd_obs_rms: RunningMeanStd) -> torch.Tensor:
+    """The reference RND's input: the observation whitened by RND's own running statistics, clipped to [-5, 5]."""
+    return torch.from_numpy(np.clip((raw_obs - rnd_obs_rms.mean) / np.sqrt(rnd_obs_rms.var + 1e-8), -5, 5)
+                            .astype(np.float32))
+
+
+def rnd_bonus(predictor: nn.Module, target: nn.Module, inputs: torch.Tensor) -> torch.Tensor:
+    """r_exp = ||f^(s') - f(s')||^2 (paper Sec. 3.3), for a whole batch at once."""
+    with torch.no_grad():
+        return (predictor(inputs) - target(inputs)).pow(2).sum(-1)
+
+
+def train_predictor(predictor: nn.Module, target: nn.Module, optimizer: torch.optim.Optimizer,
+                    inputs: torch.Tensor, epochs: int, num_minibatches: int, update_proportion: float) -> float:
+    """Regress f^ onto the fixed f; return the mean loss. Each minibatch trains on a random
+    `update_proportion` of its samples (the reference RND's mask, which slows the predictor so that the
+    bonus does not vanish at once)."""
+    with torch.no_grad():
+        targets = target(inputs)
+    minibatch_size = len(inputs) // num_minibatches
+    kept = max(1, int(minibatch_size * update_proportion))
+    losses = []
+    for _ in range(epochs):
+        perm = torch.randperm(len(inputs))
+        for start in range(0, minibatch_size * num_minibatches, minibatch_size):
+            mb = perm[start:start + minibatch_size][:kept]  # a random subset: perm is random
+            loss = (predictor(inputs[mb]) - targets[mb]).pow(2).sum(-1).mean()
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+            losses.append(loss.detach())
+    return torch.stack(losses).mean().item()
+
+
+class Discriminator(nn.Module):
+    """D_phi(s, a) in (0, 1), a 2x64 MLP (Sec. 5.1): the probability that a pair came from the current
+    policy (label 1) rather than from the buffer (label 0), as Eq. (3)-(4) set the labels."""
+
+    def __init__(self, obs_dim: int, act_dim: int):
+        super().__init__()
+        self.net = nn.Sequential(
+            layer_init(nn.Linear(obs_dim + act_dim, 64)), nn.Tanh(),
+            layer_init(nn.Linear(64, 64)), nn.Tanh(),
+            layer_init(nn.Linear(64, 1), std=1.0),
+        )
+
+    def logits(self, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        return self.net(torch.cat([obs, actions], -1)).squeeze(-1)
+
+
+def imitation_bonus(disc: Discriminator, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+    """r_im = -log D(s, a) (Eq. 6), for a whole batch at once; softplus(-logit) is -log sigmoid(logit), stably."""
+    with torch.no_grad():
+        return nn.functional.softplus(-disc.logits(obs, actions))
+
+
+def train_discriminator(disc: Discriminator, optimizer: torch.optim.Optimizer, policy_obs: torch.Tensor,
+                        policy_actions: torch.Tensor, buffer_obs: torch.Tensor, buffer_actions: torch.Tensor,
+                        epochs: int, num_minibatches: int) -> tuple[float, float, float]:
+    """Ascend Eq. (4) with binary cross-entropy: policy pairs labelled 1, buffer pairs 0. Each minibatch
+    takes the next slice of the shuffled policy pairs and as many buffer pairs drawn at random, so the two
+    sources weigh the same. Returns the mean loss and the accuracies on policy and buffer pairs."""
+    minibatch_size = len(policy_obs) // num_minibatches
+    ones, zeros = torch.ones(minibatch_size), torch.zeros(minibatch_size)
+    losses, policy_hits, buffer_hits = [], [], []
+    for _ in range(epochs):
+        perm = torch.randperm(len(policy_obs))
+        for start in range(0, minibatch_size * num_minibatches, minibatch_size):
+            mb = perm[start:start + minibatch_size]
+            from_buffer = torch.randint(len(buffer_obs), (minibatch_size,))
+            policy_logits = disc.logits(policy_obs[mb], policy_actions[mb])
+            buffer_logits = disc.logits(buffer_obs[from_buffer], buffer_actions[from_buffer])
+            loss = (nn.functional.binary_cross_entropy_with_logits(policy_logits, ones)
+                    + nn.functional.binary_cross_entropy_with_logits(buffer_logits, zeros))
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+            losses.append(loss.detach())
+            policy_hits.append((policy_logits.detach() > 0).float().mean())
+            buffer_hits.append((buffer_logits.detach() < 0).float().mean())
+    return tuple(torch.stack(values).mean().item() for values in (losses, policy_hits, buffer_hits))
+
+
+def exploration_weight(step: int, args: Args) -> float:
+    """nu of Eq. (7) for the transition with this global step index (0 for a run's first transition)."""
+    if args.schedule == "interval":  # square wave (Fig. 1): explore for the first duty * period of each period
+        return 1.0 if step % args.period < args.duty * args.period else 0.0
+    if args.schedule == "first_exp":  # Fig. 2: explore, then imitate for the rest of the run
+        return 1.0 if step < args.explore_steps else 0.0
+    return 0.0  # direct: no stages; mix_rewards does not read nu
+
+
+def mix_rewards(ext: np.ndarray, exp: np.ndarray, im: np.ndarray, nu: np.ndarray, args: Args) -> np.ndarray:
+    """The reward the policy learns from, per transition, from the three (scaled) terms."""
+    if args.schedule == "direct":  # Sec. 5.4: r = alpha * r_im + (1 - alpha) * r_ext + beta * r_exp
+        return args.direct_alpha * im + (1 - args.direct_alpha) * ext + args.beta * exp
+    explore = ext + args.rnd_coef * exp if args.explore_mode == "rnd" else ext  # "none": no bonus (Fig. 4)
+    return np.where(nu == 1.0, explore, im)  # Eq. (7) with nu in {0, 1}: one stage's terms, exactly
+
+
+def truncation_bootstraps(terminations: np.ndarray, truncations: np.ndarray, episodic: bool) -> np.ndarray:
+    """Which finished episodes bootstrap their value target from V(last observation).
+
+    Dense task: a time-limit truncation cut the episode, it did not finish it, so the value of the last
+    observation is bootstrapped (Pardo et al. 2018, "Time Limits in RL"; CleanRL treats truncation as
+    termination). Episodic task: the time limit is part of the reward's definition (the sum is paid at
+    truncation and nothing after it), so truncation is a true end and bootstrapping would add a return
+    that the task never pays: there, truncation is termination.
+    """
+    if episodic:
+        return np.zeros_like(truncations)
+    return truncations & ~terminations
+
+
+def compute_advantages(rewards: np.ndarray, values: np.ndarray, next_value: np.ndarray, dones: np.ndarray,
+                       gamma: float, gae_lambda: float) -> np.ndarray:
+    """Generalised advantage estimation (Schulman et al. 2016) over a (steps, envs) rollout.
+
+    dones[t] marks that the episode ended at step t (the next observation starts a new one);
+    next_value is V of the observation that follows the rollout.
+    """
+    advantages = np.zeros_like(rewards)
+    last_gae = np.zeros(rewards.shape[1])
+    for step in reversed(range(rewards.shape[0])):
+        following_value = next_value if step == rewards.shape[0] - 1 else values[step + 1]
+        nonterminal = 1.0 - dones[step]
+        delta = rewards[step] + gamma * following_value * nonterminal - values[step]
+        last_gae = delta + gamma * gae_lambda * nonterminal * last_gae
+        advantages[step] = last_gae
+    return advantages
+
+
+def main() -> None:
+    args, unknown = tyro.cli(Args, return_unknown_args=True)
+    if unknown:
+        sys.exit(f"error: unrecognized arguments: {' '.join(unknown)} (see --help)")
+    check_args(args)
+    batch_size = args.num_envs * args.num_steps
+    minibatch_size = batch_size // args.num_minibatches
+    num_iterations = args.total_timesteps // batch_size
+    run_name = f"{args.env}__{args.exp_name}__{args.seed}__{int(time.time())}"
+    run_dir, duplicate = os.path.join(args.runs_dir, run_name), 0
+    while os.path.exists(run_dir):  # never mix two runs' event files (same flags, same second)
+        duplicate += 1
+        run_dir = os.path.join(args.runs_dir, f"{run_name}_{duplicate}")
+    if args.track:
+        try:
+            import wandb
+        except ImportError:
+            sys.exit("error: --track needs wandb: pip install wandb")
+        wandb.init(project=args.wandb_project_name, entity=args.wandb_entity, sync_tensorboard=True,
+                   config=vars(args), name=run_name, save_code=True)
+
+    random.seed(args.seed)
+    np.random.seed(args.seed)
+    torch.manual_seed(args.seed)
+    torch.set_num_threads(args.torch_threads)
+    rng = np.random.default_rng(args.seed)
+
+    # SAME_STEP autoreset: the step that ends an episode already returns the next episode's first
+    # observation (the last one is in infos["final_obs"]), so no dummy cross-episode transition exists.
+    envs = gym.vector.SyncVectorEnv([make_env(args.env, args.episodic) for _ in range(args.num_envs)],
+                                    autoreset_mode=gym.vector.AutoresetMode.SAME_STEP, copy=False)
+    check_spaces(envs, args.env)
+    obs_dim = envs.single_observation_space.shape[0]
+    act_dim = envs.single_action_space.shape[0]
+    act_low, act_high = envs.single_action_space.low, envs.single_action_space.high
+
+    writer = SummaryWriter(run_dir)
+    writer.add_text("hyperparameters", "|param|value|\n|-|-|\n"
+                    + "\n".join(f"|{key}|{value}|" for key, value in vars(args).items()))
+
+    agent = Agent(obs_dim, act_dim)
+    flat_params = flatten_parameters(agent)
+    optimizer = torch.optim.Adam([flat_params], lr=args.learning_rate, eps=1e-5, fused=True)
+    disc = Discriminator(obs_dim, act_dim)
+    disc_optimizer = torch.optim.Adam(disc.parameters(), lr=args.disc_lr, fused=True)
+    buffer = TopKBuffer(args.buffer_size)
+    rnd_target = rnd_network(obs_dim, args.rnd_output_dim).requires_grad_(False)  # f: fixed for ever
+    rnd_predictor = rnd_network(obs_dim, args.rnd_output_dim)
+    rnd_optimizer = torch.optim.Adam(rnd_predictor.parameters(), lr=args.rnd_lr, fused=True)
+    rnd_obs_rms = RunningMeanStd(obs_dim)
+    unfinished = [[] for _ in range(args.num_envs)]  # per env, the pieces of its open episode
+
+    # Observation normalisation (CleanRL's NormalizeObservation + clip to [-10, 10]). MuJoCo state
+    # components differ in scale by orders of magnitude; with an episodic reward the critic must
+    # regress a return that appears only at the end from these inputs, so badly scaled inputs cost more.
+    obs_rms = RunningMeanStd(obs_dim)
+
+    def normalize(raw_obs: np.ndarray) -> np.ndarray:
+        return np.clip((raw_obs - obs_rms.mean) / np.sqrt(obs_rms.var + 1e-8), -10, 10).astype(np.float32)
+
+    # Reward scaling (CleanRL's NormalizeReward): see ReturnScaler. Each bonus gets its own scaler, so
+    # that Eq. (7) adds terms of one scale (the reference RND divides its bonus in the same way).
+    reward_scaler = ReturnScaler(args.num_envs, args.gamma)
+    exploration_scaler = ReturnScaler(args.num_envs, args.gamma)
+    imitation_scaler = ReturnScaler(args.num_envs, args.gamma)
+
+    obs_buf = np.zeros((args.num_steps, args.num_envs, obs_dim), dtype=np.float32)
+    actions_buf = np.zeros((args.num_steps, args.num_envs, act_dim), dtype=np.float32)
+    rewards_buf = np.zeros((args.num_steps, args.num_envs))
+    dones_buf = np.zeros((args.num_steps, args.num_envs), dtype=bool)
+    # Steps whose value target bootstraps from the value of the episode's last observation.
+    bootstrap_buf = np.zeros((args.num_steps, args.num_envs), dtype=bool)
+    final_obs_buf = np.zeros((args.num_steps, args.num_envs, obs_dim), dtype=np.float32)
+    # The (s, a) pairs as the env saw them, for the buffer and the discriminator: the unnormalised
+    # observation (normalised afresh whenever D sees it, so old buffer pairs and new policy pairs are
+    # whitened alike) and the clipped action that was executed.
+    raw_obs_buf = np.zeros((args.num_steps, args.num_envs, obs_dim), dtype=np.float32)
+    env_actions_buf = np.zeros((args.num_steps, args.num_envs, act_dim), dtype=np.float32)
+    episode_return_buf = np.zeros((args.num_steps, args.num_envs))  # R = sum r_ext, at each episode's last step
+    # s' of each step, unnormalised, for the bonus: at an episode's end its last observation, not the reset one.
+    next_raw_obs_buf = np.zeros((args.num_steps, args.num_envs, obs_dim))
+    nu_buf = np.zeros((args.num_steps, args.num_envs))  # nu of Eq. (7) for each transition
+    policy_acted_buf = np.ones((args.num_steps, args.num_envs), dtype=bool)  # False: a random-mode action
+
+    global_step = 0
+    start_time = last_print = time.time()
+    recent_returns = deque(maxlen=10)
+    raw_obs, _ = envs.reset(seed=args.seed)
+    obs_rms.update(raw_obs)
+    next_obs = normalize(raw_obs)
+
+    for iteration in range(1, num_iterations + 1):
+        if args.anneal_lr:
+            optimizer.param_groups[0]["lr"] = (1.0 - (iteration - 1.0) / num_iterations) * args.learning_rate
+        actor = agent.numpy_actor()
+        bootstrap_buf[:] = False
+
+        for step in range(args.num_steps):
+            nu_buf[step] = exploration_weight(global_step, args)  # global_step: the transitions before this one
+            global_step += args.num_envs
+            obs_buf[step] = next_obs
+            raw_obs_buf[step] = raw_obs
+            action = sample_action(actor, next_obs, rng)
+            policy_acted_buf[step] = not (args.explore_mode == "random" and nu_buf[step, 0] == 1.0)
+            if not policy_acted_buf[step, 0]:  # "random exp" (Fig. 4): uniformly random actions while exploring
+                action = rng.uniform(act_low, act_high, (args.num_envs, act_dim)).astype(np.float32)
+            actions_buf[step] = action  # stored unclipped: the log-prob is of what the policy sampled
+            env_actions_buf[step] = np.clip(action, act_low, act_high)
+            raw_obs, reward, terminations, truncations, infos = envs.step(env_actions_buf[step])
+            rewards_buf[step] = reward
+            dones_buf[step] = terminations | truncations
+            obs_rms.update(raw_obs)
+            next_obs = normalize(raw_obs)
+            next_raw_obs_buf[step] = raw_obs
+
+            if dones_buf[step].any():
+                for env_idx in np.flatnonzero(dones_buf[step]):
+                    next_raw_obs_buf[step, env_idx] = infos["final_obs"][env_idx]
+                bootstrap_buf[step] = truncation_bootstraps(terminations, truncations, args.episodic)
+                for env_idx in np.flatnonzero(bootstrap_buf[step]):
+                    final_obs_buf[step, env_idx] = normalize(infos["final_obs"][env_idx])
+                episode = infos["final_info"]["episode"]
+                for env_idx in np.flatnonzero(infos["final_info"]["_episode"]):
+                    recent_returns.append(float(episode["r"][env_idx]))
+                    episode_return_buf[step, env_idx] = episode["r"][env_idx]
+                    writer.add_scalar("charts/episodic_return", episode["r"][env_idx], global_step)
+                    writer.add_scalar("charts/episodic_length", episode["l"][env_idx], global_step)
+
+        # The exploration bonus of the whole rollout in one batch (as in ppo_rnd.py); the predictor trains in
+        # both stages, so that the bonus is current when exploration resumes.
+        flat_next_raw_obs = next_raw_obs_buf.reshape(-1, obs_dim)
+        rnd_obs_rms.update(flat_next_raw_obs)
+        rnd_inputs = rnd_input(flat_next_raw_obs, rnd_obs_rms)
+        raw_bonus = rnd_bonus(rnd_predictor, rnd_target, rnd_inputs).numpy().reshape(args.num_steps, args.num_envs)
+        exploration = exploration_scaler(raw_bonus.astype(np.float64), dones_buf)
+        writer.add_scalar("charts/intrinsic_reward_raw", raw_bonus.mean(), global_step)
+        writer.add_scalar("charts/intrinsic_reward", exploration.mean(), global_step)
+
+        # The imitation bonus (as in ppo_gasil.py), in GASIL's order: the buffer takes the episodes that
+        # finished, then D trains (in both stages, so that it tracks the current policy), then it gives the bonus.
+        was_empty = not buffer.episodes
+        for env_idx in range(args.num_envs):
+            for last_step, episode_obs, episode_actions in finished_episodes(
+                    unfinished[env_idx], raw_obs_buf[:, env_idx], env_actions_buf[:, env_idx], dones_buf[:, env_idx]):
+                buffer.offer(episode_return_buf[last_step, env_idx], episode_obs, episode_actions)
+        if not buffer.episodes:
+            if iteration == 1:
+                print("buffer empty: no imitation bonus and no discriminator training until an episode ends")
+            imitation = np.zeros_like(rewards_buf)
+        else:
+            if was_empty:
+                print(f"step {global_step}: the buffer holds its first episode; imitation bonus on")
+            policy_obs = torch.from_numpy(normalize(raw_obs_buf.reshape(-1, obs_dim)))
+            policy_actions = torch.from_numpy(env_actions_buf.reshape(-1, act_dim))
+            disc_loss, disc_accuracy_policy, disc_accuracy_buffer = train_discriminator(
+                disc, disc_optimizer, policy_obs, policy_actions, torch.from_numpy(normalize(buffer.obs)),
+                torch.from_numpy(buffer.actions), args.disc_epochs, args.disc_num_minibatches)
+            writer.add_scalar("losses/disc_loss", disc_loss, global_step)
+            writer.add_scalar("losses/disc_accuracy_policy", disc_accuracy_policy, global_step)
+            writer.add_scalar("losses/disc_accuracy_buffer", disc_accuracy_buffer, global_step)
+            imitation = imitation_bonus(disc, policy_obs, policy_actions).numpy().reshape(rewards_buf.shape)
+            imitation = imitation.astype(np.float64)
+            writer.add_scalar("charts/buffer_return_min", min(buffer.returns), global_step)
+            writer.add_scalar("charts/buffer_return_max", max(buffer.returns), global_step)
+        writer.add_scalar("charts/buffer_size", len(buffer.episodes), global_step)
+        writer.add_scalar("charts/imitation_reward", imitation.mean(), global_step)
+        scaled_imitation = imitation_scaler(imitation, dones_buf) if buffer.episodes else imitation
+        scaled_rewards = mix_rewards(reward_scaler(rewards_buf, dones_buf), exploration, scaled_imitation, nu_buf, args)
+        writer.add_scalar("charts/nu", nu_buf.mean(), global_step)  # the rollout's fraction of exploration
+
+        # Values and log-probs of the whole rollout in one batch, from the networks that acted.
+        b_obs = torch.from_numpy(obs_buf.reshape(-1, obs_dim))
+        b_actions = torch.from_numpy(actions_buf.reshape(-1, act_dim))
+        with torch.no_grad():
+            b_logprobs = agent.log_prob(b_obs, b_actions)
+            values = agent.get_value(b_obs).numpy().reshape(args.num_steps, args.num_envs).astype(np.float64)
+            next_value = agent.get_value(torch.from_numpy(next_obs)).numpy().astype(np.float64)
+            if bootstrap_buf.any():
+                final_values = agent.get_value(torch.from_numpy(final_obs_buf[bootstrap_buf])).numpy()
+                scaled_rewards[bootstrap_buf] += args.gamma * final_values
+
+        advantages = compute_advantages(scaled_rewards, values, next_value, dones_buf, args.gamma, args.gae_lambda)
+        returns = advantages + values
+
+        b_advantages = torch.from_numpy(advantages.reshape(-1).astype(np.float32))
+        b_returns = torch.from_numpy(returns.reshape(-1).astype(np.float32))
+        b_values = torch.from_numpy(values.reshape(-1).astype(np.float32))
+
+        # Optimise the clipped surrogate (PPO paper Eq. 7) and the clipped value loss, on the transitions the
+        # policy chose (random mode's random actions are left out: see the module docstring).
+        policy_idx = torch.from_numpy(np.flatnonzero(policy_acted_buf.reshape(-1)))
+        minibatch_size = len(policy_idx) // args.num_minibatches
+        ratios = []  # detached, for the clip fraction, computed once after the update
+        for _ in range(args.update_epochs if minibatch_size else 0):  # none if every action was random
+            # Shuffle once per epoch; the minibatches are then contiguous slices (views, no copies).
+            perm = policy_idx[torch.randperm(len(policy_idx))]
+            e_obs, e_actions, e_logprobs = b_obs[perm], b_actions[perm], b_logprobs[perm]
+            e_advantages, e_returns, e_values = b_advantages[perm], b_returns[perm], b_values[perm]
+            for start in range(0, minibatch_size * args.num_minibatches, minibatch_size):
+                mb = slice(start, start + minibatch_size)
+                logratio = agent.log_prob(e_obs[mb], e_actions[mb]) - e_logprobs[mb]
+                ratio = logratio.exp()
+                ratios.append(ratio.detach())
+
+                mb_advantages = e_advantages[mb]
+                if args.norm_adv:
+                    mb_advantages = (mb_advantages - mb_advantages.mean()) / (mb_advantages.std() + 1e-8)
+                pg_loss = torch.max(-mb_advantages * ratio,
+                                    -mb_advantages * torch.clamp(ratio, 1 - args.clip_coef, 1 + args.clip_coef)).mean()
+
+                new_value = agent.get_value(e_obs[mb])
+                if args.clip_vloss:
+                    v_clipped = e_values[mb] + torch.clamp(new_value - e_values[mb], -args.clip_coef, args.clip_coef)
+                    v_loss = 0.5 * torch.max((new_value - e_returns[mb]).pow(2), (v_clipped - e_returns[mb]).pow(2)).mean()
+                else:
+                    v_loss = 0.5 * (new_value - e_returns[mb]).pow(2).mean()
+
+                entropy = agent.entropy()
+                loss = pg_loss - args.ent_coef * entropy + args.vf_coef * v_loss
+                optimizer.zero_grad(set_to_none=False)
+                loss.backward()
+                nn.utils.clip_grad_norm_(flat_params, args.max_grad_norm)
+                optimizer.step()
+
+            with torch.no_grad():  # of the epoch's last minibatch, as CleanRL logs it
+                approx_kl = ((ratio - 1) - logratio).mean()  # http://joschu.net/blog/kl-approx.html
+            if args.target_kl is not None and approx_kl > args.target_kl:
+                break
+        rnd_loss = train_predictor(rnd_predictor, rnd_target, rnd_optimizer, rnd_inputs, args.update_epochs,
+                                   args.rnd_num_minibatches, args.update_proportion)
+
+        var_returns = np.var(returns)
+        explained_var = np.nan if var_returns == 0 else 1 - np.var(returns - values) / var_returns
+
+        sps = int(global_step / (time.time() - start_time))
+        writer.add_scalar("charts/learning_rate", optimizer.param_groups[0]["lr"], global_step)
+        if ratios:  # the policy was updated
+            clipfrac = ((torch.cat(ratios) - 1.0).abs() > args.clip_coef).float().mean()
+            writer.add_scalar("losses/value_loss", v_loss.item(), global_step)
+            writer.add_scalar("losses/policy_loss", pg_loss.item(), global_step)
+            writer.add_scalar("losses/entropy", entropy.item(), global_step)
+            writer.add_scalar("losses/approx_kl", approx_kl.item(), global_step)
+            writer.add_scalar("losses/clipfrac", clipfrac.item(), global_step)
+        writer.add_scalar("losses/explained_variance", explained_var, global_step)
+        writer.add_scalar("charts/SPS", sps, global_step)
+        writer.add_scalar("losses/rnd_loss", rnd_loss, global_step)
+        writer.flush()  # an interrupted run keeps every finished iteration's curve
+
+        if time.time() - last_print >= 10 or iteration in (1, num_iterations):
+            last_print = time.time()
+            mean_return = f"{np.mean(recent_returns):9.1f}" if recent_returns else "      n/a"
+            eta = (args.total_timesteps - global_step) / max(sps, 1)
+            print(f"step {global_step:>9}/{args.total_timesteps}  return(last 10) {mean_return}  "
+                  f"SPS {sps:5d}  ETA {eta / 60:6.1f} min", flush=True)
+
+    envs.close()
+    writer.close()
+
+
+if __name__ == "__main__":
+    main()
