@@ -464,7 +464,7 @@ def exploration_weight(step: int, args: Args) -> float:
         return 1.0 if step % args.period < args.duty * args.period else 0.0
     if args.schedule == "first_exp":  # Fig. 2: explore, then imitate for the rest of the run
         return 1.0 if step < args.explore_steps else 0.0
-    return 0.0  # direct: no stages; mix_rewards does not read nu
+    return 0.0  # direct: no stages; mix_rewards does not read nu, and it is not logged
 
 
 def mix_rewards(ext: np.ndarray, exp: np.ndarray, im: np.ndarray, nu: np.ndarray, args: Args) -> np.ndarray:
@@ -675,7 +675,8 @@ def main() -> None:
         writer.add_scalar("charts/imitation_reward", imitation.mean(), global_step)
         scaled_imitation = imitation_scaler(imitation, dones_buf) if buffer.episodes else imitation
         scaled_rewards = mix_rewards(reward_scaler(rewards_buf, dones_buf), exploration, scaled_imitation, nu_buf, args)
-        writer.add_scalar("charts/nu", nu_buf.mean(), global_step)  # the rollout's fraction of exploration
+        if args.schedule != "direct":  # direct has no stages
+            writer.add_scalar("charts/nu", nu_buf.mean(), global_step)  # the rollout's fraction of exploration
 
         # Values and log-probs of the whole rollout in one batch, from the networks that acted.
         b_obs = torch.from_numpy(obs_buf.reshape(-1, obs_dim))

@@ -57,10 +57,16 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=40_960, help="environment steps per agent script")
     parser.add_argument("--agents", nargs="+", default=[a for a in AGENTS if (REPO / a).exists()])
     args = parser.parse_args()
+    if args.env not in gym.registry:
+        parser.error(f"unknown --env {args.env!r}")
+    if args.steps < 2048:
+        parser.error(f"--steps must be at least one rollout (2048), got {args.steps}")
+    if unknown := [a for a in args.agents if not (REPO / a).exists()]:
+        parser.error(f"no such agent script: {' '.join(unknown)} (choose from {' '.join(AGENTS)})")
 
     raw = raw_step_rate(args.env, args.steps)
     print(f"{args.env}, {args.steps} steps per script, {os.cpu_count()} CPUs")
-    print(f"| what | SPS | ratio to raw env | peak RSS (MB) |\n|---|---|---|---|")
+    print("| what | SPS | ratio to raw env | peak RSS (MB) |\n|---|---|---|---|")
     print(f"| raw env step, random actions | {raw:.0f} | 1.00 | |")
     with tempfile.TemporaryDirectory() as runs_dir:
         for script in args.agents:

@@ -1,0 +1,38 @@
+"""The return of a uniformly random policy: the floor a learning agent must clearly beat.
+
+    python scripts/random_policy.py --env Hopper-v5 --episodes 100
+
+Prints the mean and std of the external (dense) episode return, which is also what the episodic task
+pays at each episode's end.
+"""
+
+import argparse
+
+import gymnasium as gym
+import numpy as np
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--env", default="Hopper-v5")
+    parser.add_argument("--episodes", type=int, default=100)
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    if args.env not in gym.registry:
+        parser.error(f"unknown --env {args.env!r}")
+    if args.episodes < 1:
+        parser.error(f"--episodes must be > 0, got {args.episodes}")
+    env = gym.wrappers.RecordEpisodeStatistics(gym.make(args.env))
+    env.action_space.seed(args.seed)
+    returns = []
+    env.reset(seed=args.seed)
+    while len(returns) < args.episodes:
+        _, _, terminated, truncated, info = env.step(env.action_space.sample())
+        if terminated or truncated:
+            returns.append(info["episode"]["r"])
+            env.reset()
+    print(f"{args.env}: random policy, {args.episodes} episodes: return {np.mean(returns):.1f} ± {np.std(returns):.1f}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,132 @@
+#!/usr/bin/env bash
+# Seed sweeps: the cross product of agents x envs x seeds, run locally N at a time or as a SLURM job array.
+#
+#   scripts/sweep.sh --agents "ppo ee_first_exp" --envs "Hopper-v5 Walker2d-v5" --seeds "1 2 3" \
+#       --workers 2 --out sweeps/main -- --total-timesteps 300000
+#   scripts/sweep.sh ... --dry-run            # list the commands, run nothing
+#   scripts/sweep.sh ... --slurm [--submit]   # write (and submit) one job array, a task per run
+#
+# Everything after `--` goes to every run. Each run logs its console to OUT/logs/KEY.log and its
+# TensorBoard events to OUT/runs/KEY/; a run that exits 0 leaves OUT/logs/KEY.done, so a restarted sweep
+# skips it. An unfinished run's partial events are moved to OUT/incomplete/ (kept, not plotted) before it
+# starts again. A failing run does not stop the others: the sweep reports it at the end and exits 1.
+# The SLURM array's task i runs line i of OUT/commands.tsv through `sweep.sh --out OUT --task i`, the
+# same code path the local back end takes.
+set -uo pipefail
+
+# Agent name -> script and flags: the paper's five agents (Fig. 3), the exploration ablations (Fig. 4)
+# and direct mixing with beta in {1, 2, 4, 8, 16} (Fig. 5).
+AGENT_NAMES=(ppo ppo_rnd ppo_gasil ee_interval ee_first_exp ee_no_exp ee_random_exp
+             direct_b1 direct_b2 direct_b4 direct_b8 direct_b16)
+declare -A AGENT=(
+    [ppo]="ppo.py"
+    [ppo_rnd]="ppo_rnd.py"
+    [ppo_gasil]="ppo_gasil.py"
+    [ee_interval]="ee_ppo.py --schedule interval"
+    [ee_first_exp]="ee_ppo.py --schedule first_exp"
+    [ee_no_exp]="ee_ppo.py --schedule first_exp --explore-mode none"
+    [ee_random_exp]="ee_ppo.py --schedule first_exp --explore-mode random"
+    [direct_b1]="ee_ppo.py --schedule direct --beta 1"
+    [direct_b2]="ee_ppo.py --schedule direct --beta 2"
+    [direct_b4]="ee_ppo.py --schedule direct --beta 4"
+    [direct_b8]="ee_ppo.py --schedule direct --beta 8"
+    [direct_b16]="ee_ppo.py --schedule direct --beta 16"
+)
+
+REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+PYTHON="${PYTHON:-python}"
+die() { echo "sweep.sh: error: $*" >&2; exit 2; }
+
+agents="" envs="" seeds="" workers=1 out="" dry_run=0 slurm=0 submit=0 slurm_opts="" task=""
+extra=()
+while (($#)); do
+    case "$1" in
+        --agents) agents="${2-}"; shift 2 ;;
+        --envs) envs="${2-}"; shift 2 ;;
+        --seeds) seeds="${2-}"; shift 2 ;;
+        --workers) workers="${2-}"; shift 2 ;;
+        --out) out="${2-}"; shift 2 ;;
+        --dry-run) dry_run=1; shift ;;
+        --slurm) slurm=1; shift ;;
+        --submit) submit=1; shift ;;
+        --slurm-opts) slurm_opts="${2-}"; shift 2 ;;
+        --task) task="${2-}"; shift 2 ;;
+        --) shift; extra=("$@"); break ;;
+        *) die "unknown option '$1' (see the header of scripts/sweep.sh)" ;;
+    esac
+done
+[[ -n "$out" ]] || die "--out DIR is required"
+out="$(mkdir -p "$out" && cd "$out" && pwd)"
+commands="$out/commands.tsv"
+
+# One run: skip it if done, else set aside its partial events, run it, and mark it done or failed.
+run_one() {
+    local key="$1" cmd="$2"
+    if [[ -e "$out/logs/$key.done" ]]; then echo "skip  $key (done)"; return 0; fi
+    mkdir -p "$out/logs" "$out/incomplete"
+    if [[ -d "$out/runs/$key" ]]; then mv "$out/runs/$key" "$out/incomplete/$key.$(date +%s)"; fi
+    rm -f "$out/logs/$key.failed"
+    echo "start $key"
+    if (cd "$REPO" && OMP_NUM_THREADS=1 eval "$PYTHON $cmd") > "$out/logs/$key.log" 2>&1; then
+        touch "$out/logs/$key.done"; echo "done  $key"
+    else
+        touch "$out/logs/$key.failed"; echo "FAIL  $key (see $out/logs/$key.log)"; return 1
+    fi
+}
+
+if [[ -n "$task" ]]; then  # one task of a SLURM array (or run by hand): line $task of commands.tsv
+    [[ -f "$commands" ]] || die "no $commands: run the sweep with --slurm first"
+    line="$(sed -n "${task}p" "$commands")"
+    [[ -n "$line" ]] || die "--task $task: $commands has $(wc -l < "$commands") lines"
+    run_one "${line%%$'\t'*}" "${line#*$'\t'}"
+    exit $?
+fi
+
+[[ -n "$agents" && -n "$envs" && -n "$seeds" ]] || die "--agents, --envs and --seeds are required"
+[[ "$workers" =~ ^[1-9][0-9]*$ ]] || die "--workers must be a positive integer, got '$workers'"
+for agent in $agents; do
+    [[ -n "${AGENT[$agent]+x}" ]] || die "unknown agent '$agent' (choose from: ${AGENT_NAMES[*]})"
+done
+for seed in $seeds; do [[ "$seed" =~ ^[0-9]+$ ]] || die "seeds must be integers, got '$seed'"; done
+
+: > "$commands"
+for env in $envs; do
+    for agent in $agents; do
+        for seed in $seeds; do
+            key="${agent}__${env}__${seed}"
+            printf '%s\t%s --env %q --seed %s --exp-name %s --runs-dir %q%s\n' "$key" "${AGENT[$agent]}" "$env" \
+                "$seed" "$agent" "$out/runs/$key" "$( ((${#extra[@]})) && printf ' %q' "${extra[@]}")" >> "$commands"
+        done
+    done
+done
+total=$(wc -l < "$commands")
+
+if ((dry_run)); then cut -f2 "$commands"; exit 0; fi
+
+if ((slurm)); then
+    job="$out/sweep.sbatch"
+    cat > "$job" <<EOF
+#!/usr/bin/env bash
+#SBATCH --job-name=ee-rl-sweep
+#SBATCH --array=1-$total
+#SBATCH --cpus-per-task=1
+#SBATCH --output=$out/logs/slurm-%A_%a.out
+$( [[ -n "$slurm_opts" ]] && printf '#SBATCH %s\n' $slurm_opts )
+PYTHON=$(printf %q "$PYTHON") exec bash $(printf %q "$REPO/scripts/sweep.sh") --out $(printf %q "$out") --task "\$SLURM_ARRAY_TASK_ID"
+EOF
+    mkdir -p "$out/logs"
+    echo "wrote $job: $total tasks"
+    if ((submit)); then sbatch "$job"; fi
+    exit $?
+fi
+
+# Local back end: at most $workers runs at a time, each on one torch thread.
+failed=0
+while IFS=$'\t' read -r key cmd; do
+    while (($(jobs -rp | wc -l) >= workers)); do wait -n; done
+    run_one "$key" "$cmd" &
+done < "$commands"
+wait
+while IFS=$'\t' read -r key _; do [[ -e "$out/logs/$key.failed" ]] && { echo "failed: $key"; failed=$((failed + 1)); }; done < "$commands"
+echo "sweep: $total runs, $((total - failed)) done, $failed failed"
+((failed == 0))
