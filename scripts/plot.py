@@ -1,0 +1,145 @@
+"""Learning curves and a results table from TensorBoard logs, in the layout of the paper's Figures 3-5.
+
+    python scripts/plot.py sweeps/main/runs --out docs/fig3 \\
+        --agents ppo ppo_rnd ppo_gasil ee_interval ee_first_exp          # Fig. 3
+    python scripts/plot.py runs --out docs/fig4 --agents ee_first_exp ee_no_exp ee_random_exp   # Fig. 4
+    python scripts/plot.py runs --out docs/fig5 --agents ppo_gasil direct_b1 direct_b2 direct_b4 direct_b8 direct_b16
+
+Reads every run directory under the given folders (named `{env}__{agent}__{seed}__{time}`, as the
+agent scripts name them; the agent is the run's --exp-name, which scripts/sweep.sh sets), groups runs
+by (env, agent), and averages `charts/episodic_return` over the episodes that end in each of --points
+equal bins of steps, carrying the last value over an empty bin. One panel per env shows, per agent,
+the mean over seeds with a band of one std. It writes OUT.png, and OUT.csv and OUT.md with, per env
+and agent: the seed count, the final return (each seed's mean over the episodes in its last 10% of
+steps) as mean and std (ddof 0) over seeds, and its interquartile mean with a bootstrap 95% CI over
+seeds.
+"""
+
+import argparse
+import csv
+import re
+import sys
+from collections import defaultdict
+from pathlib import Path
+
+import matplotlib
+import numpy as np
+from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+matplotlib.use("Agg")  # headless: no display needed
+import matplotlib.pyplot as plt  # noqa: E402
+
+RUN_NAME = re.compile(r"^(?P<env>.+?)__(?P<agent>.+)__(?P<seed>\d+)__\d+(?:_\d+)?$")
+TAG = "charts/episodic_return"
+
+
+def load_runs(folders: list[Path]) -> dict[tuple[str, str], list[tuple[int, np.ndarray, np.ndarray]]]:
+    """(env, agent) -> [(seed, steps, returns)] for every run directory with events under the folders."""
+    runs = defaultdict(list)
+    for folder in folders:
+        for run_dir in sorted({path.parent for path in folder.rglob("events.out.tfevents.*")}):
+            match = RUN_NAME.match(run_dir.name)
+            if not match:
+                continue
+            events = EventAccumulator(str(run_dir), size_guidance={"scalars": 0})
+            events.Reload()
+            if TAG not in events.Tags()["scalars"]:
+                continue
+            scalars = events.Scalars(TAG)
+            steps = np.array([s.step for s in scalars])
+            returns = np.array([s.value for s in scalars])
+            runs[(match["env"], match["agent"])].append((int(match["seed"]), steps, returns))
+    return runs
+
+
+def binned_curve(steps: np.ndarray, returns: np.ndarray, edges: np.ndarray) -> np.ndarray:
+    """The mean return of the episodes that end in each bin; an empty bin repeats the previous value."""
+    bins = np.digitize(steps, edges[1:-1])  # bin index of each episode
+    curve = np.full(len(edges) - 1, np.nan)
+    for index in range(len(curve)):
+        in_bin = returns[bins == index]
+        curve[index] = in_bin.mean() if len(in_bin) else (curve[index - 1] if index else np.nan)
+    return curve
+
+
+def final_return(steps: np.ndarray, returns: np.ndarray) -> float:
+    """The mean return of the episodes that end in the run's last 10% of steps."""
+    return float(returns[steps >= 0.9 * steps.max()].mean())
+
+
+def interquartile_mean(values: np.ndarray) -> float:
+    """The mean of the middle half: drop the lowest and highest quarter (floor of n/4 values each)."""
+    values = np.sort(values)
+    cut = len(values) // 4
+    return float(values[cut:len(values) - cut].mean())
+
+
+def bootstrap_ci(values: np.ndarray, samples: int = 10_000, seed: int = 0) -> tuple[float, float]:
+    """A 95% percentile-bootstrap interval of the interquartile mean, resampling seeds."""
+    rng = np.random.default_rng(seed)
+    resampled = [interquartile_mean(rng.choice(values, len(values))) for _ in range(samples)]
+    return float(np.percentile(resampled, 2.5)), float(np.percentile(resampled, 97.5))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("folders", nargs="+", type=Path, help="folders holding run directories")
+    parser.add_argument("--out", required=True, type=Path, help="writes OUT.png, OUT.csv and OUT.md")
+    parser.add_argument("--agents", nargs="+", help="the agents to show, in this order (default: all found)")
+    parser.add_argument("--points", type=int, default=50, help="step bins per curve")
+    parser.add_argument("--title", default="", help="a line above the panels (e.g. the machine and run length)")
+    args = parser.parse_args()
+    if missing := [str(f) for f in args.folders if not f.is_dir()]:
+        parser.error(f"no such folder: {' '.join(missing)}")
+    if args.points < 2:
+        parser.error(f"--points must be at least 2, got {args.points}")
+
+    runs = load_runs(args.folders)
+    agents = args.agents or sorted({agent for _, agent in runs})
+    runs = {key: value for key, value in runs.items() if key[1] in agents}
+    if not runs:
+        sys.exit(f"error: no runs with {TAG} for agents {' '.join(agents)} under {' '.join(map(str, args.folders))}")
+    envs = sorted({env for env, _ in runs})
+
+    figure, axes = plt.subplots(1, len(envs), figsize=(5 * len(envs), 4), squeeze=False)
+    rows = []
+    for ax, env in zip(axes[0], envs):
+        for agent in agents:
+            if (env, agent) not in runs:
+                continue
+            group = sorted(runs[(env, agent)], key=lambda run: run[0])
+            edges = np.linspace(0, min(steps.max() for _, steps, _ in group), args.points + 1)
+            curves = np.array([binned_curve(steps, returns, edges) for _, steps, returns in group])
+            centres = (edges[:-1] + edges[1:]) / 2
+            mean, std = np.nanmean(curves, 0), np.nanstd(curves, 0)
+            ax.plot(centres, mean, label=agent)
+            ax.fill_between(centres, mean - std, mean + std, alpha=0.2)
+            finals = np.array([final_return(steps, returns) for _, steps, returns in group])
+            low, high = bootstrap_ci(finals)
+            rows.append({"env": env, "agent": agent, "seeds": len(group), "final_mean": finals.mean(),
+                         "final_std": finals.std(), "iqm": interquartile_mean(finals), "iqm_ci_low": low,
+                         "iqm_ci_high": high})
+        ax.set_title(env)
+        ax.set_xlabel("environment steps")
+        ax.set_ylabel("episodic return")
+        ax.legend(fontsize="small")
+    if args.title:
+        figure.suptitle(args.title)
+    figure.tight_layout()
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    figure.savefig(args.out.with_suffix(".png"), dpi=120)
+
+    with open(args.out.with_suffix(".csv"), "w", newline="") as file:
+        writer = csv.DictWriter(file, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    lines = ["| env | agent | seeds | final return (mean ± std) | IQM [95% bootstrap CI] |", "|---|---|---|---|---|"]
+    lines += [f"| {r['env']} | {r['agent']} | {r['seeds']} | {r['final_mean']:.1f} ± {r['final_std']:.1f} | "
+              f"{r['iqm']:.1f} [{r['iqm_ci_low']:.1f}, {r['iqm_ci_high']:.1f}] |" for r in rows]
+    args.out.with_suffix(".md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+    print(f"wrote {args.out.with_suffix('.png')}, .csv and .md")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,140 @@
+"""scripts/: the seed sweep (local and SLURM back ends) and the plotter, on fake runs and synthetic logs."""
+
+import csv
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from torch.utils.tensorboard import SummaryWriter
+
+from conftest import REPO
+
+sys.path.insert(0, str(REPO / "scripts"))
+import plot  # noqa: E402
+
+SWEEP = str(REPO / "scripts" / "sweep.sh")
+
+# Stands in for python: records each run's arguments, fails for the env "Broken-v0", writes nothing else.
+FAKE_PYTHON = """#!/usr/bin/env bash
+echo "$*" >> "$FAKE_CALLS"
+[[ " $* " != *" Broken-v0 "* ]]
+"""
+
+
+@pytest.fixture
+def fake_python(tmp_path):
+    path = tmp_path / "fake_python"
+    path.write_text(FAKE_PYTHON)
+    path.chmod(0o755)
+    calls = tmp_path / "calls.txt"
+    return {**os.environ, "PYTHON": str(path), "FAKE_CALLS": str(calls)}, calls
+
+
+def sweep(*args, env=None):
+    return subprocess.run(["bash", SWEEP, *args], capture_output=True, text=True, env=env, timeout=120)
+
+
+def test_dry_run_lists_exactly_the_cross_product(tmp_path):
+    out = tmp_path / "sweep"
+    result = sweep("--agents", "ppo ee_random_exp", "--envs", "Hopper-v5 Swimmer-v5", "--seeds", "1 2",
+                   "--out", str(out), "--dry-run", "--", "--total-timesteps", "5000")
+    assert result.returncode == 0, result.stderr
+    expected = [f"{script} --env {env} --seed {seed} --exp-name {agent} --runs-dir {out}/runs/{agent}__{env}__{seed}"
+                " --total-timesteps 5000"
+                for env in ("Hopper-v5", "Swimmer-v5")
+                for agent, script in (("ppo", "ppo.py"),
+                                      ("ee_random_exp", "ee_ppo.py --schedule first_exp --explore-mode random"))
+                for seed in (1, 2)]
+    assert result.stdout.splitlines() == expected
+
+
+def test_a_failing_run_does_not_stop_the_others_and_finished_runs_are_skipped(tmp_path, fake_python):
+    env, calls = fake_python
+    out = tmp_path / "sweep"
+    args = ["--agents", "ppo ppo_rnd", "--envs", "Hopper-v5 Broken-v0", "--seeds", "1", "--workers", "2",
+            "--out", str(out)]
+    first = sweep(*args, env=env)
+    assert first.returncode == 1
+    assert "sweep: 4 runs, 2 done, 2 failed" in first.stdout
+    assert sorted(p.name for p in (out / "logs").glob("*.done")) == ["ppo__Hopper-v5__1.done",
+                                                                     "ppo_rnd__Hopper-v5__1.done"]
+    assert len(calls.read_text().splitlines()) == 4
+    (out / "runs" / "ppo__Broken-v0__1").mkdir(parents=True)  # a failed run's partial events
+    second = sweep(*args, env=env)
+    assert "skip  ppo__Hopper-v5__1 (done)" in second.stdout and "skip  ppo_rnd__Hopper-v5__1 (done)" in second.stdout
+    assert len(calls.read_text().splitlines()) == 6  # only the two unfinished runs ran again
+    assert [p.name.split(".")[0] for p in (out / "incomplete").iterdir()] == ["ppo__Broken-v0__1"]  # kept aside
+
+
+def test_slurm_array_maps_task_ids_to_runs_one_to_one(tmp_path, fake_python):
+    env, calls = fake_python
+    out = tmp_path / "sweep"
+    args = ["--agents", "ppo ee_interval", "--envs", "Hopper-v5", "--seeds", "1 2 3", "--out", str(out)]
+    expected = sweep(*args, "--dry-run").stdout.splitlines()
+    result = sweep(*args, "--slurm", "--slurm-opts", "--time=01:00:00 --mem=4G", env=env)
+    assert result.returncode == 0, result.stderr
+    job = (out / "sweep.sbatch").read_text()
+    assert "#SBATCH --array=1-6" in job and "#SBATCH --time=01:00:00" in job and "#SBATCH --mem=4G" in job
+    for task_id in range(1, 7):  # run the generated job script as SLURM would, one task at a time
+        task = subprocess.run(["bash", str(out / "sweep.sbatch")], env={**env, "SLURM_ARRAY_TASK_ID": str(task_id)},
+                              capture_output=True, text=True, timeout=60)
+        assert task.returncode == 0, task.stderr
+    assert calls.read_text().splitlines() == expected  # task i ran the i-th command, each once
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--agents", "ppo nope", "--envs", "Hopper-v5", "--seeds", "1"], "unknown agent 'nope'"),
+    (["--agents", "ppo", "--envs", "Hopper-v5", "--seeds", "1", "--workers", "0"], "--workers must be a positive"),
+    (["--agents", "ppo", "--envs", "Hopper-v5", "--seeds", "one"], "seeds must be integers, got 'one'"),
+    (["--bogus"], "unknown option '--bogus'"),
+])
+def test_sweep_bad_input_is_a_one_line_error(args, message, tmp_path):
+    result = sweep(*args, "--out", str(tmp_path / "sweep"))
+    assert result.returncode == 2 and message in result.stderr and len(result.stderr.splitlines()) == 1
+
+
+def write_run(folder, env, agent, seed, steps, returns):
+    writer = SummaryWriter(str(folder / f"{env}__{agent}__{seed}__1700000000"))
+    for step, value in zip(steps, returns):
+        writer.add_scalar("charts/episodic_return", value, step)
+    writer.close()
+
+
+def test_plot_draws_the_figure_and_a_table_of_the_known_values(tmp_path):
+    runs = tmp_path / "runs"
+    steps = np.arange(100, 10_001, 100)
+    finals = {"agent_a": [10.0, 20.0, 30.0, 40.0, 1000.0], "agent_b": [5.0, 7.0]}
+    for agent, values in finals.items():
+        for seed, final in enumerate(values, start=1):
+            returns = np.where(steps >= 9000, final, -1.0)  # the last 10% of steps hold the final value
+            for env in ("Hopper-v5", "Walker2d-v5"):
+                write_run(runs, env, agent, seed, steps, returns)
+    out = tmp_path / "docs" / "fig"
+    result = subprocess.run([sys.executable, str(REPO / "scripts" / "plot.py"), str(runs), "--out", str(out),
+                             "--agents", "agent_a", "agent_b"], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert out.with_suffix(".png").read_bytes()[:4] == b"\x89PNG"
+    rows = list(csv.DictReader(open(out.with_suffix(".csv"))))
+    assert [(r["env"], r["agent"], r["seeds"]) for r in rows] == [
+        ("Hopper-v5", "agent_a", "5"), ("Hopper-v5", "agent_b", "2"),
+        ("Walker2d-v5", "agent_a", "5"), ("Walker2d-v5", "agent_b", "2")]
+    a, b = rows[0], rows[1]
+    assert float(a["final_mean"]) == pytest.approx(np.mean(finals["agent_a"]))
+    assert float(a["final_std"]) == pytest.approx(np.std(finals["agent_a"]))
+    assert float(a["iqm"]) == pytest.approx(30.0)  # the outlier 1000 and the lowest value are cut
+    assert float(a["iqm_ci_low"]) <= 30.0 <= float(a["iqm_ci_high"])
+    assert float(b["final_mean"]) == pytest.approx(6.0) and float(b["final_std"]) == pytest.approx(1.0)
+    assert "| Hopper-v5 | agent_a | 5 | 220.0 ± 390.1 |" in out.with_suffix(".md").read_text()
+
+
+def test_binned_curve_averages_each_bin_and_carries_over_empty_ones():
+    edges = np.array([0.0, 10.0, 20.0, 30.0])
+    curve = plot.binned_curve(np.array([2, 5, 25]), np.array([1.0, 3.0, 7.0]), edges)
+    np.testing.assert_array_equal(curve, [2.0, 2.0, 7.0])
+
+
+def test_interquartile_mean():
+    assert plot.interquartile_mean(np.array([4.0, 1.0, 100.0, 2.0, 3.0])) == 3.0
+    assert plot.interquartile_mean(np.array([1.0, 3.0])) == 2.0
