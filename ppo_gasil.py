@@ -35,6 +35,7 @@ import sys
 import time
 from collections import deque
 from dataclasses import dataclass
+from functools import partial
 
 import gymnasium as gym
 import numpy as np
@@ -62,6 +63,10 @@ class Args:
     """TensorBoard logs go to {runs_dir}/{env}__{exp_name}__{seed}__{unix time}"""
     torch_threads: int = 1
     """torch CPU threads; 1 is fastest and stable for 64-unit MLPs (2 stalls at random on 2 cores)"""
+    save_every: int = 10
+    """write the run directory's checkpoint.pt every this many iterations, and at the end"""
+    resume: str | None = None
+    """continue the run in this run directory from its checkpoint, with the run's own flags"""
 
     # Algorithm specific arguments
     env: str = "Hopper-v5"
@@ -117,7 +122,7 @@ class Args:
 def check_args(args: Args) -> None:
     """Stop with a one-line error naming the first bad value, before anything is built."""
     for flag in ("total_timesteps", "num_envs", "num_steps", "num_minibatches", "update_epochs",
-                 "torch_threads", "learning_rate", "clip_coef", "max_grad_norm",
+                 "torch_threads", "save_every", "learning_rate", "clip_coef", "max_grad_norm",
                  "buffer_size", "disc_lr", "disc_epochs", "disc_num_minibatches"):
         if not getattr(args, flag) > 0:
             sys.exit(f"error: --{flag.replace('_', '-')} must be > 0, got {getattr(args, flag)}")
@@ -184,6 +189,16 @@ class RunningMeanStd:
         self.var = (self.var * self.count + ((batch - self.mean) * (batch - new_mean)).sum(0)) / total
         self.mean, self.count = new_mean, total
 
+    def normalize(self, x: np.ndarray, clip: float) -> np.ndarray:
+        """Whiten x by the statistics and clip it to [-clip, clip], as float32 network input."""
+        return np.clip((x - self.mean) / np.sqrt(self.var + 1e-8), -clip, clip).astype(np.float32)
+
+    def state_dict(self) -> dict:
+        return {"mean": torch.as_tensor(self.mean), "var": torch.as_tensor(self.var), "count": self.count}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.mean, self.var, self.count = state["mean"].numpy(), state["var"].numpy(), state["count"]
+
 
 class ReturnScaler:
     """Divide a reward stream by the running std of its discounted return (CleanRL's NormalizeReward),
@@ -238,6 +253,15 @@ class TopKBuffer:
     @property
     def returns(self) -> list[float]:
         return [episode_return for episode_return, _, _ in self.episodes]
+
+    def state_dict(self) -> dict:
+        return {"episodes": [(episode_return, torch.from_numpy(obs), torch.from_numpy(actions))
+                             for episode_return, obs, actions in self.episodes]}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.episodes = []
+        for episode_return, obs, actions in state["episodes"]:  # oldest first, so ties still go as before
+            self.offer(episode_return, obs.numpy(), actions.numpy())
 
 
 def finished_episodes(unfinished: list, obs: np.ndarray, actions: np.ndarray, dones: np.ndarray):
@@ -404,17 +428,63 @@ def compute_advantages(rewards: np.ndarray, values: np.ndarray, next_value: np.n
     return advantages
 
 
+def check_finite(name: str, value, global_step: int) -> None:
+    """Stop at the first non-finite value, before it reaches a checkpoint: the last one stays good."""
+    if not np.all(np.isfinite(value)):
+        sys.exit(f"error: non-finite {name} at step {global_step}; the run stopped and its last checkpoint "
+                 "(from before this iteration) is kept")
+
+
+def save_checkpoint(run_dir: str, checkpoint: dict) -> None:
+    """Write run_dir/checkpoint.pt atomically (a temp file, then a rename): a kill mid-write leaves the
+    previous checkpoint whole."""
+    path = os.path.join(run_dir, "checkpoint.pt")
+    torch.save(checkpoint, path + ".tmp")
+    os.replace(path + ".tmp", path)
+
+
+def load_checkpoint(path: str, script: str) -> dict:
+    """Read a checkpoint, or stop with a one-line error if it is missing, unreadable or another script's.
+    Tensors and plain values only (weights_only): loading one runs no code from the file."""
+    if not os.path.isfile(path):
+        sys.exit(f"error: no checkpoint at {path}")
+    try:
+        checkpoint = torch.load(path, weights_only=True)
+    except Exception as error:  # a truncated or foreign file; torch raises many kinds
+        sys.exit(f"error: {path} is not a readable checkpoint ({type(error).__name__}); nothing was changed")
+    if not isinstance(checkpoint, dict) or checkpoint.get("script") != script:
+        found = checkpoint.get("script") if isinstance(checkpoint, dict) else None
+        sys.exit(f"error: {path} is a checkpoint of {found}, not of {script}; nothing was changed")
+    return checkpoint
+
+
+def resumed_args(given: Args, checkpoint: dict) -> Args:
+    """The resumed run's own flags. A flag given with --resume that differs from them stops the run:
+    continuing with other flags (another env, say) would silently be another experiment."""
+    saved = Args(**{**checkpoint["args"], "resume": given.resume})
+    defaults = Args()
+    for name, value in vars(given).items():
+        if value != getattr(defaults, name) and value != getattr(saved, name):
+            sys.exit(f"error: --resume continues a run with its own flags, but --{name.replace('_', '-')} {value} "
+                     f"differs from the run's {getattr(saved, name)}")
+    return saved
+
+
 def main() -> None:
     args, unknown = tyro.cli(Args, return_unknown_args=True)
     if unknown:
         sys.exit(f"error: unrecognized arguments: {' '.join(unknown)} (see --help)")
+    checkpoint = None
+    if args.resume:
+        checkpoint = load_checkpoint(os.path.join(args.resume, "checkpoint.pt"), "ppo_gasil")
+        args = resumed_args(args, checkpoint)
     check_args(args)
     batch_size = args.num_envs * args.num_steps
     minibatch_size = batch_size // args.num_minibatches
     num_iterations = args.total_timesteps // batch_size
     run_name = f"{args.env}__{args.exp_name}__{args.seed}__{int(time.time())}"
-    run_dir, duplicate = os.path.join(args.runs_dir, run_name), 0
-    while os.path.exists(run_dir):  # never mix two runs' event files (same flags, same second)
+    run_dir, duplicate = args.resume or os.path.join(args.runs_dir, run_name), 0
+    while not args.resume and os.path.exists(run_dir):  # never mix two runs' event files (same flags, same second)
         duplicate += 1
         run_dir = os.path.join(args.runs_dir, f"{run_name}_{duplicate}")
     if args.track:
@@ -440,10 +510,6 @@ def main() -> None:
     act_dim = envs.single_action_space.shape[0]
     act_low, act_high = envs.single_action_space.low, envs.single_action_space.high
 
-    writer = SummaryWriter(run_dir)
-    writer.add_text("hyperparameters", "|param|value|\n|-|-|\n"
-                    + "\n".join(f"|{key}|{value}|" for key, value in vars(args).items()))
-
     agent = Agent(obs_dim, act_dim)
     flat_params = flatten_parameters(agent)
     optimizer = torch.optim.Adam([flat_params], lr=args.learning_rate, eps=1e-5, fused=True)
@@ -456,9 +522,7 @@ def main() -> None:
     # components differ in scale by orders of magnitude; with an episodic reward the critic must
     # regress a return that appears only at the end from these inputs, so badly scaled inputs cost more.
     obs_rms = RunningMeanStd(obs_dim)
-
-    def normalize(raw_obs: np.ndarray) -> np.ndarray:
-        return np.clip((raw_obs - obs_rms.mean) / np.sqrt(obs_rms.var + 1e-8), -10, 10).astype(np.float32)
+    normalize = partial(obs_rms.normalize, clip=10.0)
 
     # Reward scaling (CleanRL's NormalizeReward): see ReturnScaler. The bonus gets its own scaler, so
     # that Eq. (6)'s alpha weighs two terms of the same scale.
@@ -479,14 +543,39 @@ def main() -> None:
     env_actions_buf = np.zeros((args.num_steps, args.num_envs, act_dim), dtype=np.float32)
     episode_return_buf = np.zeros((args.num_steps, args.num_envs))  # R = sum r_ext, at each episode's last step
 
-    global_step = 0
-    start_time = last_print = time.time()
+    global_step, first_iteration = 0, 1
+    if checkpoint:  # everything but the envs, which start fresh episodes (the open ones are dropped)
+        try:
+            agent.load_state_dict(checkpoint["agent"])
+            optimizer.load_state_dict(checkpoint["optimizer"])
+            obs_rms.load_state_dict(checkpoint["obs_rms"])
+            reward_scaler.return_rms.load_state_dict(checkpoint["reward_rms"])
+            torch.set_rng_state(checkpoint["torch_rng"])
+            rng.bit_generator.state = checkpoint["numpy_rng"]
+            disc.load_state_dict(checkpoint["disc"])
+            disc_optimizer.load_state_dict(checkpoint["disc_optimizer"])
+            buffer.load_state_dict(checkpoint["buffer"])
+            bonus_scaler.return_rms.load_state_dict(checkpoint["bonus_rms"])
+        except (KeyError, RuntimeError, ValueError) as error:
+            sys.exit(f"error: {args.resume}/checkpoint.pt does not fit this run ({type(error).__name__}); "
+                     "nothing was changed")
+        global_step, first_iteration = checkpoint["global_step"], checkpoint["iteration"] + 1
+        print(f"resuming {run_dir} at step {global_step}", flush=True)
+
+    # On resume, purge_step drops what the interrupted process logged after its checkpoint.
+    writer = SummaryWriter(run_dir, purge_step=global_step + 1 if checkpoint else None)
+    if not checkpoint:
+        writer.add_text("hyperparameters", "|param|value|\n|-|-|\n"
+                        + "\n".join(f"|{key}|{value}|" for key, value in vars(args).items()))
+
+    start_step, start_time = global_step, time.time()
+    last_print = start_time
     recent_returns = deque(maxlen=10)
-    raw_obs, _ = envs.reset(seed=args.seed)
+    raw_obs, _ = envs.reset(seed=args.seed + global_step)
     obs_rms.update(raw_obs)
     next_obs = normalize(raw_obs)
 
-    for iteration in range(1, num_iterations + 1):
+    for iteration in range(first_iteration, num_iterations + 1):
         if args.anneal_lr:
             optimizer.param_groups[0]["lr"] = (1.0 - (iteration - 1.0) / num_iterations) * args.learning_rate
         actor = agent.numpy_actor()
@@ -558,6 +647,7 @@ def main() -> None:
                 scaled_rewards[bootstrap_buf] += args.gamma * final_values
 
         advantages = compute_advantages(scaled_rewards, values, next_value, dones_buf, args.gamma, args.gae_lambda)
+        check_finite("advantages", advantages, global_step)
         returns = advantages + values
 
         b_advantages = torch.from_numpy(advantages.reshape(-1).astype(np.float32))
@@ -603,10 +693,13 @@ def main() -> None:
                 break
         clipfrac = ((torch.cat(ratios) - 1.0).abs() > args.clip_coef).float().mean()
 
+        check_finite("loss", [pg_loss.item(), v_loss.item()], global_step)
+        check_finite("parameters", flat_params.detach().numpy(), global_step)
+
         var_returns = np.var(returns)
         explained_var = np.nan if var_returns == 0 else 1 - np.var(returns - values) / var_returns
 
-        sps = int(global_step / (time.time() - start_time))
+        sps = int((global_step - start_step) / (time.time() - start_time))
         writer.add_scalar("charts/learning_rate", optimizer.param_groups[0]["lr"], global_step)
         writer.add_scalar("losses/value_loss", v_loss.item(), global_step)
         writer.add_scalar("losses/policy_loss", pg_loss.item(), global_step)
@@ -616,6 +709,14 @@ def main() -> None:
         writer.add_scalar("losses/explained_variance", explained_var, global_step)
         writer.add_scalar("charts/SPS", sps, global_step)
         writer.flush()  # an interrupted run keeps every finished iteration's curve
+        if iteration % args.save_every == 0 or iteration == num_iterations:
+            save_checkpoint(run_dir, {
+                "script": "ppo_gasil", "args": vars(args), "iteration": iteration, "global_step": global_step,
+                "agent": agent.state_dict(), "optimizer": optimizer.state_dict(), "obs_rms": obs_rms.state_dict(),
+                "reward_rms": reward_scaler.return_rms.state_dict(), "torch_rng": torch.get_rng_state(),
+                "numpy_rng": rng.bit_generator.state,
+                "disc": disc.state_dict(), "disc_optimizer": disc_optimizer.state_dict(), "buffer": buffer.state_dict(),
+                "bonus_rms": bonus_scaler.return_rms.state_dict()})
 
         if time.time() - last_print >= 10 or iteration in (1, num_iterations):
             last_print = time.time()
