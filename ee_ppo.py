@@ -560,10 +560,14 @@ def load_checkpoint(path: str, script: str) -> dict:
     return checkpoint
 
 
+RESUME_MAY_CHANGE = ("resume", "runs_dir", "torch_threads", "save_every", "track", "wandb_project_name",
+                     "wandb_entity")  # flags that do not change what the run computes
+
+
 def resumed_args(given: Args, checkpoint: dict) -> Args:
-    """The resumed run's own flags. A flag given with --resume that differs from them stops the run:
-    continuing with other flags (another env, say) would silently be another experiment."""
-    saved = Args(**{**checkpoint["args"], "resume": given.resume})
+    """The resumed run's own flags. Another flag given with --resume that differs from them stops the
+    run: continuing with other flags (another env, say) would silently be another experiment."""
+    saved = Args(**{**checkpoint["args"], **{name: getattr(given, name) for name in RESUME_MAY_CHANGE}})
     defaults = Args()
     for name, value in vars(given).items():
         if value != getattr(defaults, name) and value != getattr(saved, name):
