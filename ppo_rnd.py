@@ -131,6 +131,10 @@ def check_args(args: Args) -> None:
     for flag in ("ent_coef", "vf_coef", "rnd_coef"):
         if not getattr(args, flag) >= 0:
             sys.exit(f"error: --{flag.replace('_', '-')} must be >= 0, got {getattr(args, flag)}")
+    if args.seed < 0:
+        sys.exit(f"error: --seed must be >= 0, got {args.seed}")
+    if not args.exp_name or "/" in args.exp_name:
+        sys.exit(f"error: --exp-name {args.exp_name!r} must be a non-empty name without '/'")
     if not 0 < args.gamma <= 1:
         sys.exit(f"error: --gamma must be in (0, 1], got {args.gamma}")
     if not 0 <= args.gae_lambda <= 1:

@@ -45,13 +45,18 @@ def read_text(run_dir: Path) -> dict[str, str]:
     return {tag: events.Tensors(tag)[0].tensor_proto.string_val[0].decode() for tag in events.Tags()["tensors"]}
 
 
-def assert_one_line_error(script: str, flags: list[str], message: str, runs_dir: Path,
-                          monkeypatch: pytest.MonkeyPatch) -> None:
-    """`script`.main() with these flags must stop with a one-line error containing `message`, writing nothing."""
+def assert_clear_error(script: str, flags: list[str], fragment: str, runs_dir: Path, monkeypatch: pytest.MonkeyPatch,
+                       capsys: pytest.CaptureFixture) -> None:
+    """`script`.main() with these flags must stop before writing anything, with `fragment` in its error:
+    our own checks give one line (exit status 1); a value tyro cannot parse gets tyro's framed message
+    naming the flag and what is allowed (exit status 2)."""
     module = importlib.import_module(script)
     monkeypatch.setattr(sys, "argv", [f"{script}.py", *flags, "--runs-dir", str(runs_dir)])
     with pytest.raises(SystemExit) as exit_info:
         module.main()
-    text = str(exit_info.value.code)
-    assert message in text and "\n" not in text
+    code = exit_info.value.code
+    if isinstance(code, str):
+        assert fragment in code and code.startswith("error: ") and "\n" not in code
+    else:
+        assert code == 2 and fragment in capsys.readouterr().err
     assert not runs_dir.exists() or not list(runs_dir.iterdir())

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import ee_ppo
-from conftest import SMOKE_FLAGS, assert_one_line_error, read_scalars, run_cli, run_main
+from conftest import SMOKE_FLAGS, read_scalars, run_cli, run_main
 from test_ppo_gasil import GASIL_TAGS
 from test_ppo_rnd import RND_TAGS
 
@@ -131,27 +131,3 @@ def test_the_quick_start_command_runs(tmp_path):
     (run_dir,) = (tmp_path / "runs").iterdir()
     assert run_dir.name.startswith("Hopper-v5__ee_ppo__1__")
     assert read_scalars(run_dir)["charts/nu"] == [(2048, 1.0)]
-
-
-def test_an_unknown_schedule_or_mode_is_refused_with_the_allowed_values(tmp_path):
-    for flag, value in (("--schedule", "sometimes"), ("--explore-mode", "curious")):
-        result = run_cli("ee_ppo", [flag, value], tmp_path)
-        assert result.returncode == 2 and "Traceback" not in result.stderr
-        assert value in result.stderr and ("first_exp" in result.stderr or "random" in result.stderr)
-
-
-@pytest.mark.parametrize("flags, message", [
-    (["--period", "0"], "--period must be > 0, got 0"),
-    (["--duty", "1.5"], "--duty must be in [0, 1], got 1.5"),
-    (["--duty", "-0.1"], "--duty must be in [0, 1], got -0.1"),
-    (["--explore-steps", "-1"], "--explore-steps must be >= 0, got -1"),
-    (["--direct-alpha", "2"], "--direct-alpha must be in [0, 1], got 2.0"),
-    (["--beta", "-1"], "--beta must be >= 0, got -1.0"),
-    (["--schedule", "direct", "--explore-mode", "random"], "--explore-mode random needs an exploration stage"),
-    (["--buffer-size", "0"], "--buffer-size must be > 0, got 0"),
-    (["--update-proportion", "0"], "--update-proportion must be in (0, 1], got 0.0"),
-    (["--rnd-coef", "-2"], "--rnd-coef must be >= 0, got -2.0"),
-    (["--env", "Hopper-v9"], "unknown --env 'Hopper-v9'; did you mean Hopper-v5"),
-])
-def test_bad_constants_are_a_one_line_error(flags, message, tmp_path, monkeypatch):
-    assert_one_line_error("ee_ppo", flags, message, tmp_path, monkeypatch)

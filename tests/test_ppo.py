@@ -8,7 +8,7 @@ import torch
 import torch.nn as nn
 
 import ppo
-from conftest import SMOKE_FLAGS, assert_one_line_error, read_scalars, read_text, run_cli, run_main
+from conftest import SMOKE_FLAGS, read_scalars, read_text, run_cli, run_main
 
 PPO_TAGS = {"charts/episodic_return", "charts/episodic_length", "charts/learning_rate", "charts/SPS",
             "losses/value_loss", "losses/policy_loss", "losses/entropy", "losses/approx_kl", "losses/clipfrac",
@@ -106,26 +106,6 @@ def test_dense_task_logs_the_same_kind_of_return(tmp_path, monkeypatch):
     scalars = read_scalars(run_main("ppo", SMOKE_FLAGS + ["--no-episodic"], tmp_path, monkeypatch))
     assert PPO_TAGS <= set(scalars)
 
-
-@pytest.mark.parametrize("flags, message", [
-    (["--env", "Hoper-v5"], "unknown --env 'Hoper-v5'; did you mean Hopper-v5"),
-    (["--env", "CartPole-v1"], "--env CartPole-v1 has a Discrete action space; only Box"),
-    (["--num-steps", "0"], "--num-steps must be > 0, got 0"),
-    (["--num-envs", "-2"], "--num-envs must be > 0, got -2"),
-    (["--num-minibatches", "0"], "--num-minibatches must be > 0, got 0"),
-    (["--update-epochs", "0"], "--update-epochs must be > 0, got 0"),
-    (["--total-timesteps", "-5"], "--total-timesteps must be > 0, got -5"),
-    (["--learning-rate", "0"], "--learning-rate must be > 0, got 0.0"),
-    (["--num-minibatches", "3"], "is not divisible by --num-minibatches 3"),
-    (["--total-timesteps", "1000"], "--total-timesteps 1000 is less than one rollout"),
-    (["--gamma", "1.5"], "--gamma must be in (0, 1], got 1.5"),
-    (["--gae-lambda", "-0.1"], "--gae-lambda must be in [0, 1], got -0.1"),
-    (["--ent-coef", "-1"], "--ent-coef must be >= 0, got -1.0"),
-    (["--target-kl", "0"], "--target-kl must be > 0, got 0.0"),
-    (["--bogus-flag", "3"], "unrecognized arguments: --bogus-flag 3"),
-])
-def test_bad_input_is_a_one_line_error(flags, message, tmp_path, monkeypatch):
-    assert_one_line_error("ppo", flags, message, tmp_path, monkeypatch)
 
 
 

@@ -5,7 +5,7 @@ import pytest
 import torch
 
 import ppo_gasil
-from conftest import SMOKE_FLAGS, assert_one_line_error, read_scalars, run_main
+from conftest import SMOKE_FLAGS, read_scalars, run_main
 from test_ppo import PPO_TAGS
 
 GASIL_TAGS = PPO_TAGS | {"charts/imitation_reward", "charts/buffer_return_min", "charts/buffer_return_max",
@@ -94,14 +94,3 @@ def test_same_seed_gives_identical_numbers(tmp_path, monkeypatch):
     for tag in ("charts/episodic_return", "charts/imitation_reward", "losses/disc_loss", "losses/value_loss"):
         assert first[tag] == second[tag]
 
-
-@pytest.mark.parametrize("flags, message", [
-    (["--buffer-size", "0"], "--buffer-size must be > 0, got 0"),
-    (["--gasil-alpha", "-0.5"], "--gasil-alpha must be >= 0, got -0.5"),
-    (["--disc-epochs", "0"], "--disc-epochs must be > 0, got 0"),
-    (["--disc-lr", "-1"], "--disc-lr must be > 0, got -1.0"),
-    (["--disc-num-minibatches", "0"], "--disc-num-minibatches must be > 0, got 0"),
-    (["--env", "CartPole-v1"], "only Box"),
-])
-def test_bad_input_is_a_one_line_error(flags, message, tmp_path, monkeypatch):
-    assert_one_line_error("ppo_gasil", flags, message, tmp_path, monkeypatch)

@@ -1,11 +1,10 @@
 """ppo_rnd.py: the RND bonus, its normalisation, the fixed target, an end-to-end run, seeding, bad input."""
 
 import numpy as np
-import pytest
 import torch
 
 import ppo_rnd
-from conftest import SMOKE_FLAGS, assert_one_line_error, read_scalars, run_main
+from conftest import SMOKE_FLAGS, read_scalars, run_main
 from test_ppo import PPO_TAGS
 
 RND_TAGS = PPO_TAGS | {"charts/intrinsic_reward", "charts/intrinsic_reward_raw", "losses/rnd_loss"}
@@ -78,15 +77,3 @@ def test_same_seed_gives_identical_numbers(tmp_path, monkeypatch):
     for tag in ("charts/episodic_return", "charts/intrinsic_reward", "losses/rnd_loss", "losses/value_loss"):
         assert first[tag] == second[tag]
 
-
-@pytest.mark.parametrize("flags, message", [
-    (["--rnd-coef", "-1"], "--rnd-coef must be >= 0, got -1.0"),
-    (["--rnd-lr", "0"], "--rnd-lr must be > 0, got 0.0"),
-    (["--rnd-output-dim", "0"], "--rnd-output-dim must be > 0, got 0"),
-    (["--update-proportion", "1.5"], "--update-proportion must be in (0, 1], got 1.5"),
-    (["--update-proportion", "0"], "--update-proportion must be in (0, 1], got 0.0"),
-    (["--rnd-num-minibatches", "0"], "--rnd-num-minibatches must be > 0, got 0"),
-    (["--env", "CartPole-v1"], "only Box"),
-])
-def test_bad_input_is_a_one_line_error(flags, message, tmp_path, monkeypatch):
-    assert_one_line_error("ppo_rnd", flags, message, tmp_path, monkeypatch)

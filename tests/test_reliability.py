@@ -11,7 +11,7 @@ import pytest
 import torch
 
 import ppo
-from conftest import REPO, assert_one_line_error, read_scalars, run_cli, run_main
+from conftest import REPO, assert_clear_error, read_scalars, run_cli, run_main
 
 SHORT = ["--num-steps", "512", "--num-minibatches", "4", "--update-epochs", "2", "--save-every", "1"]
 
@@ -116,20 +116,20 @@ def finished_run(tmp_path_factory, monkeypatch):
     return run_main("ppo_rnd", SHORT + ["--total-timesteps", "1024"], runs, monkeypatch)
 
 
-def test_bad_checkpoints_are_refused_and_nothing_is_changed(finished_run, tmp_path, monkeypatch):
+def test_bad_checkpoints_are_refused_and_nothing_is_changed(finished_run, tmp_path, monkeypatch, capsys):
     before = {path.name: path.read_bytes() for path in finished_run.iterdir()}
     runs = tmp_path / "runs"  # where a new run would be written: it must stay empty
-    assert_one_line_error("ppo", ["--resume", str(finished_run)], "is a checkpoint of ppo_rnd, not of ppo",
-                          runs, monkeypatch)
-    assert_one_line_error("ppo_rnd", ["--resume", str(finished_run), "--env", "Walker2d-v5"],
-                          "--env Walker2d-v5 differs from the run's Hopper-v5", runs, monkeypatch)
-    assert_one_line_error("ppo_rnd", ["--resume", str(tmp_path / "nowhere")], "no checkpoint at", runs, monkeypatch)
+    assert_clear_error("ppo", ["--resume", str(finished_run)], "is a checkpoint of ppo_rnd, not of ppo",
+                          runs, monkeypatch, capsys)
+    assert_clear_error("ppo_rnd", ["--resume", str(finished_run), "--env", "Walker2d-v5"],
+                          "--env Walker2d-v5 differs from the run's Hopper-v5", runs, monkeypatch, capsys)
+    assert_clear_error("ppo_rnd", ["--resume", str(tmp_path / "nowhere")], "no checkpoint at", runs, monkeypatch, capsys)
     assert {path.name: path.read_bytes() for path in finished_run.iterdir()} == before
 
     truncated = tmp_path / "truncated"
     truncated.mkdir()
     (truncated / "checkpoint.pt").write_bytes(before["checkpoint.pt"][:1000])
-    assert_one_line_error("ppo_rnd", ["--resume", str(truncated)], "is not a readable checkpoint", runs, monkeypatch)
+    assert_clear_error("ppo_rnd", ["--resume", str(truncated)], "is not a readable checkpoint", runs, monkeypatch, capsys)
     assert (truncated / "checkpoint.pt").read_bytes() == before["checkpoint.pt"][:1000]
 
 
