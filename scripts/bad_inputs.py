@@ -66,17 +66,25 @@ BAD_INPUTS = [
 ]
 
 
-def error_line(stderr: str, fragment: str) -> str:
-    """The line of the error output that holds the fragment (tyro frames its parse errors in a box)."""
-    lines = [line.strip(" │╭╰─╮╯") for line in stderr.splitlines()]
-    return next((line for line in lines if fragment.split(" ")[0] in line), stderr.strip()).strip()
+def error_line(stderr: str) -> str:
+    """The error as one line: ours is one already; tyro frames its parse errors in a box, unframed here."""
+    lines = [line.strip() for line in stderr.splitlines() if line.strip()]
+    if not lines or not lines[0].startswith("╭"):
+        return lines[-1] if lines else ""
+    message = []
+    for line in lines[1:]:
+        inner = line.strip("│").strip()
+        if not inner.strip("─"):  # the rule under the message
+            break
+        message.append(inner)
+    return " ".join(message)
 
 
 def main() -> None:
     print("| command | exit | error |\n|---|---|---|")
-    for script, flags, fragment in BAD_INPUTS:
+    for script, flags, _ in BAD_INPUTS:
         result = subprocess.run([sys.executable, f"{script}.py", *flags], cwd=REPO, capture_output=True, text=True)
-        print(f"| `python {script}.py {' '.join(flags)}` | {result.returncode} | {error_line(result.stderr, fragment)} |",
+        print(f"| `python {script}.py {' '.join(flags)}` | {result.returncode} | {error_line(result.stderr)} |",
               flush=True)
 
 
