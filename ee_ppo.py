@@ -590,7 +590,6 @@ def main() -> None:
         args = resumed_args(args, checkpoint)
     check_args(args)
     batch_size = args.num_envs * args.num_steps
-    minibatch_size = batch_size // args.num_minibatches
     num_iterations = args.total_timesteps // batch_size
     run_name = f"{args.env}__{args.exp_name}__{args.seed}__{int(time.time())}"
     run_dir, duplicate = args.resume or os.path.join(args.runs_dir, run_name), 0
@@ -838,11 +837,10 @@ def main() -> None:
                 approx_kl = ((ratio - 1) - logratio).mean()  # http://joschu.net/blog/kl-approx.html
             if args.target_kl is not None and approx_kl > args.target_kl:
                 break
+        check_finite("parameters", flat_params.detach().numpy(), global_step)
         rnd_loss = train_predictor(rnd_predictor, rnd_target, rnd_optimizer, rnd_inputs, args.update_epochs,
                                    args.rnd_num_minibatches, args.update_proportion)
         check_finite("RND loss", rnd_loss, global_step)
-
-        check_finite("parameters", flat_params.detach().numpy(), global_step)
 
         var_returns = np.var(returns)
         explained_var = np.nan if var_returns == 0 else 1 - np.var(returns - values) / var_returns

@@ -620,12 +620,11 @@ def main() -> None:
             if args.target_kl is not None and approx_kl > args.target_kl:
                 break
         clipfrac = ((torch.cat(ratios) - 1.0).abs() > args.clip_coef).float().mean()
+        check_finite("loss", [pg_loss.item(), v_loss.item()], global_step)
+        check_finite("parameters", flat_params.detach().numpy(), global_step)
         rnd_loss = train_predictor(rnd_predictor, rnd_target, rnd_optimizer, rnd_inputs, args.update_epochs,
                                    args.rnd_num_minibatches, args.update_proportion)
         check_finite("RND loss", rnd_loss, global_step)
-
-        check_finite("loss", [pg_loss.item(), v_loss.item()], global_step)
-        check_finite("parameters", flat_params.detach().numpy(), global_step)
 
         var_returns = np.var(returns)
         explained_var = np.nan if var_returns == 0 else 1 - np.var(returns - values) / var_returns
