@@ -29,7 +29,7 @@ def load(run_dir):
     ("ppo", []), ("ppo_rnd", []), ("ppo_gasil", ["--buffer-size", "3"]),
     ("ee_ppo", ["--schedule", "interval", "--period", "2048", "--duty", "0.5", "--buffer-size", "3"]),
 ])
-def test_a_killed_run_resumes_from_its_checkpoint(script, extra, tmp_path):
+def test_a_killed_run_resumes_from_its_checkpoint(script, extra, tmp_path, monkeypatch):
     total, batch = 6144, 512
     flags = SHORT + extra + ["--total-timesteps", str(total), "--runs-dir", str(tmp_path)]
     process = subprocess.Popen([sys.executable, str(REPO / f"{script}.py"), *flags], cwd=tmp_path,
@@ -64,6 +64,12 @@ def test_a_killed_run_resumes_from_its_checkpoint(script, extra, tmp_path):
     assert lrs == pytest.approx([3e-4 * (1 - i / 12) for i in range(12)])  # the anneal went on, not anew
     if script == "ee_ppo":  # the schedule's position continued: nu follows the global step throughout
         assert [value for _, value in scalars["charts/nu"]] == [1, 1, 0, 0] * 3
+    # How close it stays to an uninterrupted run: identical up to the checkpoint; after it, fresh episodes.
+    uninterrupted = read_scalars(run_main(script, flags[:-2], tmp_path / "uninterrupted", monkeypatch))
+    returns = scalars["charts/episodic_return"]
+    assert [r for r in returns if r[0] <= saved_step] == [r for r in uninterrupted["charts/episodic_return"]
+                                                          if r[0] <= saved_step]
+    assert returns != uninterrupted["charts/episodic_return"]
 
 
 def test_a_checkpoint_is_replaced_atomically(tmp_path, monkeypatch):
