@@ -27,7 +27,8 @@ Choices where the paper is silent, each said again at its line:
     and the predictor, which is what the random stage is for;
   - the default run is 3e6 steps: three periods of the interval schedule, so its curve shows the
     repeated drops and recoveries of Fig. 3.
-The PPO core is ppo.py's, word for word, but for the mask of random mode. The hyper-parameters are
+The PPO core is ppo.py's, word for word, but for the mask of random mode (ppo.py's docstring says
+where it differs from CleanRL's, and how it is made fast). The hyper-parameters are
 ppo.py's (the paper's Table 2 is not available); GASIL's alpha is not used by EE (Sec. 5.1).
 """
 import difflib

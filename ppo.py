@@ -9,10 +9,15 @@ gamma 0.99, GAE lambda 0.95, 10 epochs of 32 minibatches, clip 0.2, value clippi
 grad-norm clip 0.5. Networks are 2x64 tanh MLPs (Sec. 5.1), orthogonally initialised, with a
 state-independent log-std.
 
-Speed (the learning maths is CleanRL's; only where it runs differs):
+Where this differs from CleanRL's maths, on purpose (each said again at its line): the scaled reward is
+not clipped at 10 (it would flatten episodic rewards), a time-limit truncation is bootstrapped on the
+dense task, and the reward-scaling statistics take in a rollout at a time.
+
+Speed (the same maths, run elsewhere):
 - the rollout runs the actor in numpy (a 2x64 MLP at batch size 1 is ~10x cheaper there than in torch);
 - values and log-probabilities of the whole rollout are computed after it, in one batched torch call,
   with the same (not yet updated) networks, so they equal what a per-step computation would give;
+- the parameters live in one flat tensor, so Adam and the gradient clip take one op each;
 - torch runs on one thread: on a 2-core machine its default of 2 threads stalls small ops at random.
 """
 

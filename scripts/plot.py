@@ -19,6 +19,7 @@ import argparse
 import csv
 import re
 import sys
+import textwrap
 from collections import defaultdict
 from pathlib import Path
 
@@ -28,6 +29,7 @@ from tensorboard.backend.event_processing.event_accumulator import EventAccumula
 
 matplotlib.use("Agg")  # headless: no display needed
 import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib.ticker import EngFormatter  # noqa: E402
 
 RUN_NAME = re.compile(r"^(?P<env>.+?)__(?P<agent>.+)__(?P<seed>\d+)__\d+(?:_\d+)?$")
 TAG = "charts/episodic_return"
@@ -121,10 +123,11 @@ def main() -> None:
                          "iqm_ci_high": high})
         ax.set_title(env)
         ax.set_xlabel("environment steps")
+        ax.xaxis.set_major_formatter(EngFormatter())  # 200k, 1M: readable in a narrow panel
         ax.set_ylabel("episodic return")
         ax.legend(fontsize="small")
     if args.title:
-        figure.suptitle(args.title)
+        figure.suptitle(textwrap.fill(args.title, 12 * figure.get_figwidth()), fontsize="medium")
     figure.tight_layout()
     args.out.parent.mkdir(parents=True, exist_ok=True)
     figure.savefig(args.out.with_suffix(".png"), dpi=120)
