@@ -460,8 +460,11 @@ def main() -> None:
 
     # SAME_STEP autoreset: the step that ends an episode already returns the next episode's first
     # observation (the last one is in infos["final_obs"]), so no dummy cross-episode transition exists.
-    envs = gym.vector.SyncVectorEnv([make_env(args.env, args.episodic) for _ in range(args.num_envs)],
-                                    autoreset_mode=gym.vector.AutoresetMode.SAME_STEP, copy=False)
+    try:
+        envs = gym.vector.SyncVectorEnv([make_env(args.env, args.episodic) for _ in range(args.num_envs)],
+                                        autoreset_mode=gym.vector.AutoresetMode.SAME_STEP, copy=False)
+    except gym.error.Error as error:  # e.g. a registered task whose dependencies are not installed
+        sys.exit(f"error: --env {args.env} cannot be made: {str(error).splitlines()[0]}")
     check_spaces(envs, args.env)
     obs_dim = envs.single_observation_space.shape[0]
     act_dim = envs.single_action_space.shape[0]

@@ -2,13 +2,14 @@
 
 import math
 
+import gymnasium as gym
 import numpy as np
 import pytest
 import torch
 import torch.nn as nn
 
 import ppo
-from conftest import SMOKE_FLAGS, read_scalars, read_text, run_cli, run_main
+from conftest import SMOKE_FLAGS, assert_clear_error, read_scalars, read_text, run_cli, run_main
 
 PPO_TAGS = {"charts/episodic_return", "charts/episodic_length", "charts/learning_rate", "charts/SPS",
             "losses/value_loss", "losses/policy_loss", "losses/entropy", "losses/approx_kl", "losses/clipfrac",
@@ -115,3 +116,17 @@ def test_bad_input_from_the_command_line_exits_non_zero_without_traceback(tmp_pa
         assert result.returncode != 0
         assert "Traceback" not in result.stderr and "--" in result.stderr
     assert not (tmp_path / "runs").exists()
+
+
+def needs_a_missing_package():
+    raise gym.error.DependencyNotInstalled("somepackage is not installed, run `pip install somepackage`\nmore text")
+
+
+def test_a_task_with_missing_dependencies_is_a_one_line_error(tmp_path, monkeypatch, capsys):
+    gym.register("NeedsMissingPackage-v0", entry_point=needs_a_missing_package)
+    try:
+        assert_clear_error("ppo", ["--env", "NeedsMissingPackage-v0"],
+                           "--env NeedsMissingPackage-v0 cannot be made: somepackage is not installed", tmp_path,
+                           monkeypatch, capsys)
+    finally:
+        del gym.registry["NeedsMissingPackage-v0"]
