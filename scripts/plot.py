@@ -1,9 +1,9 @@
 """Learning curves and a results table from TensorBoard logs, in the layout of the paper's Figures 3-5.
 
-    python scripts/plot.py sweeps/main/runs --out docs/fig3 \\
-        --agents ppo ppo_rnd ppo_gasil ee_interval ee_first_exp          # Fig. 3
-    python scripts/plot.py runs --out docs/fig4 --agents ee_first_exp ee_no_exp ee_random_exp   # Fig. 4
-    python scripts/plot.py runs --out docs/fig5 --agents ppo_gasil direct_b1 direct_b2 direct_b4 direct_b8 direct_b16
+    python scripts/plot.py sweeps/main/runs --out docs/fig3 --figure 3    # the five agents
+    python scripts/plot.py sweeps/main/runs --out docs/fig4 --figure 4    # the exploration-stage ablations
+    python scripts/plot.py sweeps/main/runs --out docs/fig5 --figure 5    # direct mixing, beta 1..16
+    python scripts/plot.py runs --out docs/mine --agents ppo ee_first_exp # any agents, in this order
 
 Reads every run directory under the given folders (named `{env}__{agent}__{seed}__{time}`, as the
 agent scripts name them; the agent is the run's --exp-name, which scripts/sweep.sh sets), groups runs
@@ -33,6 +33,12 @@ from matplotlib.ticker import EngFormatter  # noqa: E402
 
 RUN_NAME = re.compile(r"^(?P<env>.+?)__(?P<agent>.+)__(?P<seed>\d+)__\d+(?:_\d+)?$")
 TAG = "charts/episodic_return"
+# The agents of the paper's figures, by the names scripts/sweep.sh gives them.
+FIGURES = {
+    "3": ["ppo", "ppo_rnd", "ppo_gasil", "ee_interval", "ee_first_exp"],
+    "4": ["ee_first_exp", "ee_no_exp", "ee_random_exp"],
+    "5": ["ppo_gasil", "direct_b1", "direct_b2", "direct_b4", "direct_b8", "direct_b16"],
+}
 
 
 def load_runs(folders: list[Path]) -> dict[tuple[str, str], list[tuple[int, np.ndarray, np.ndarray]]]:
@@ -87,7 +93,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("folders", nargs="+", type=Path, help="folders holding run directories")
     parser.add_argument("--out", required=True, type=Path, help="writes OUT.png, OUT.csv and OUT.md")
-    parser.add_argument("--agents", nargs="+", help="the agents to show, in this order (default: all found)")
+    choice = parser.add_mutually_exclusive_group()
+    choice.add_argument("--agents", nargs="+", help="the agents to show, in this order (default: all found)")
+    choice.add_argument("--figure", choices=sorted(FIGURES), help="the agents of the paper's Fig. 3, 4 or 5")
     parser.add_argument("--points", type=int, default=50, help="step bins per curve")
     parser.add_argument("--title", default="", help="a line above the panels (e.g. the machine and run length)")
     args = parser.parse_args()
@@ -97,7 +105,7 @@ def main() -> None:
         parser.error(f"--points must be at least 2, got {args.points}")
 
     runs = load_runs(args.folders)
-    agents = args.agents or sorted({agent for _, agent in runs})
+    agents = args.agents or FIGURES.get(args.figure) or sorted({agent for _, agent in runs})
     runs = {key: value for key, value in runs.items() if key[1] in agents}
     if not runs:
         sys.exit(f"error: no runs with {TAG} for agents {' '.join(agents)} under {' '.join(map(str, args.folders))}")

@@ -138,3 +138,20 @@ def test_binned_curve_averages_each_bin_and_carries_over_empty_ones():
 def test_interquartile_mean():
     assert plot.interquartile_mean(np.array([4.0, 1.0, 100.0, 2.0, 3.0])) == 3.0
     assert plot.interquartile_mean(np.array([1.0, 3.0])) == 2.0
+
+
+def test_figure_presets_pick_the_papers_agents_and_the_sweep_knows_them_all(tmp_path):
+    runs = tmp_path / "runs"
+    steps = np.arange(100, 1001, 100)
+    for agent in ("ppo", "ee_no_exp", "ee_first_exp"):
+        write_run(runs, "Hopper-v5", agent, 1, steps, np.ones(len(steps)))
+    out = tmp_path / "fig4"
+    result = subprocess.run([sys.executable, str(REPO / "scripts" / "plot.py"), str(runs), "--out", str(out),
+                             "--figure", "4"], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert [row["agent"] for row in csv.DictReader(open(out.with_suffix(".csv")))] == ["ee_first_exp", "ee_no_exp"]
+    every_agent = sorted({agent for agents in plot.FIGURES.values() for agent in agents})
+    dry_run = sweep("--agents", " ".join(every_agent), "--envs", "Hopper-v5", "--seeds", "1",
+                    "--out", str(tmp_path / "sweep"), "--dry-run")
+    assert dry_run.returncode == 0, dry_run.stderr
+    assert len(dry_run.stdout.splitlines()) == len(every_agent)
