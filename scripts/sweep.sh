@@ -116,7 +116,10 @@ PYTHON=$(printf %q "$PYTHON") exec bash $(printf %q "$REPO/scripts/sweep.sh") --
 EOF
     mkdir -p "$out/logs"
     echo "wrote $job: $total tasks"
-    if ((submit)); then sbatch "$job"; fi
+    if ((submit)); then
+        command -v sbatch > /dev/null || die "--submit: no sbatch here; submit $job from a SLURM login node"
+        sbatch "$job"
+    fi
     exit $?
 fi
 
