@@ -147,7 +147,7 @@ class Args:
     """the fraction of each predictor minibatch used to train it (the reference RND's 0.25)"""
     rnd_num_minibatches: int = 4
     """predictor minibatches per epoch (it trains for --update-epochs epochs); fewer and larger than PPO's:
-    a regression batches well, and 64-sample minibatches would cost ~30% SPS"""
+    a regression batches well, and PPO's 64-sample minibatches would slow every iteration"""
 
 
 
@@ -372,8 +372,9 @@ def flatten_parameters(module: nn.Module) -> nn.Parameter:
     """Move all of a module's parameters, and their gradients, into one flat tensor each.
 
     Each layer's tensors become views into the flat ones, so the maths is unchanged, but gradient
-    clipping and Adam then take one op on one tensor instead of one per layer tensor: ~15% less
-    update time for these small networks. Train the returned parameter (its .grad is the flat gradient);
+    clipping and Adam then take one op on one tensor instead of one per layer tensor, which counts for
+    these small networks, whose update is bound by per-op overhead. Train the returned parameter (its
+    .grad is the flat gradient);
     zero it with zero_grad(set_to_none=False) so that the views stay in place.
     """
     params = list(module.parameters())

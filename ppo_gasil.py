@@ -26,7 +26,8 @@ not clipped at 10 (it would flatten episodic rewards), a time-limit truncation i
 dense task, and the reward-scaling statistics take in a rollout at a time.
 
 Speed (the same maths, run elsewhere):
-- the rollout runs the actor in numpy (a 2x64 MLP at batch size 1 is ~10x cheaper there than in torch);
+- the rollout runs the actor in numpy (a 2x64 MLP at batch size 1 costs far less there than in torch,
+  whose per-op overhead dominates at that size);
 - values and log-probabilities of the whole rollout are computed after it, in one batched torch call,
   with the same (not yet updated) networks, so they equal what a per-step computation would give;
 - the parameters live in one flat tensor, so Adam and the gradient clip take one op each;
@@ -333,8 +334,9 @@ def flatten_parameters(module: nn.Module) -> nn.Parameter:
     """Move all of a module's parameters, and their gradients, into one flat tensor each.
 
     Each layer's tensors become views into the flat ones, so the maths is unchanged, but gradient
-    clipping and Adam then take one op on one tensor instead of one per layer tensor: ~15% less
-    update time for these small networks. Train the returned parameter (its .grad is the flat gradient);
+    clipping and Adam then take one op on one tensor instead of one per layer tensor, which counts for
+    these small networks, whose update is bound by per-op overhead. Train the returned parameter (its
+    .grad is the flat gradient);
     zero it with zero_grad(set_to_none=False) so that the views stay in place.
     """
     params = list(module.parameters())
