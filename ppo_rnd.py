@@ -287,8 +287,7 @@ def flatten_parameters(module: nn.Module) -> nn.Parameter:
     Each layer's tensors become views into the flat ones, so the maths is unchanged, but gradient
     clipping and Adam then take one op on one tensor instead of one per layer tensor, which counts for
     these small networks, whose update is bound by per-op overhead. Train the returned parameter (its
-    .grad is the flat gradient);
-    zero it with zero_grad(set_to_none=False) so that the views stay in place.
+    .grad is the flat gradient); zero it with zero_grad(set_to_none=False) so that the views stay in place.
     """
     params = list(module.parameters())
     flat = nn.Parameter(torch.cat([p.detach().reshape(-1) for p in params]))
