@@ -397,18 +397,23 @@ def save_checkpoint(run_dir: str, checkpoint: dict) -> None:
     os.replace(path + ".tmp", path)
 
 
-def load_checkpoint(path: str, script: str) -> dict:
-    """Read a checkpoint, or stop with a one-line error if it is missing, unreadable or another script's.
-    Tensors and plain values only (weights_only): loading one runs no code from the file."""
+def read_checkpoint(path: str) -> dict:
+    """Read a checkpoint, or stop with a one-line error if it is missing or unreadable. Tensors and
+    plain values only (weights_only): loading one runs no code from the file."""
     if not os.path.isfile(path):
         sys.exit(f"error: no checkpoint at {path}")
     try:
         checkpoint = torch.load(path, weights_only=True)
     except Exception as error:  # a truncated or foreign file; torch raises many kinds
         sys.exit(f"error: {path} is not a readable checkpoint ({type(error).__name__}); nothing was changed")
-    if not isinstance(checkpoint, dict) or checkpoint.get("script") != script:
-        found = checkpoint.get("script") if isinstance(checkpoint, dict) else None
-        sys.exit(f"error: {path} is a checkpoint of {found}, not of {script}; nothing was changed")
+    return checkpoint if isinstance(checkpoint, dict) else {}
+
+
+def load_checkpoint(path: str, script: str) -> dict:
+    """read_checkpoint, and stop with a one-line error if the checkpoint is another script's."""
+    checkpoint = read_checkpoint(path)
+    if checkpoint.get("script") != script:
+        sys.exit(f"error: {path} is a checkpoint of {checkpoint.get('script')}, not of {script}; nothing was changed")
     return checkpoint
 
 

@@ -26,6 +26,7 @@ import torch
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
+import ppo  # noqa: E402
 from wrappers import EpisodicReward  # noqa: E402
 
 SCRIPTS = ("ppo", "ppo_rnd", "ppo_gasil", "ee_ppo")
@@ -33,18 +34,14 @@ SCRIPTS = ("ppo", "ppo_rnd", "ppo_gasil", "ee_ppo")
 
 def load(path: Path):
     """The checkpoint's script module, agent and observation statistics, or a one-line error."""
-    if not path.is_file():
-        sys.exit(f"error: no checkpoint at {path}")
-    try:
-        checkpoint = torch.load(path, weights_only=True)
-    except Exception as error:  # a truncated or foreign file; torch raises many kinds
-        sys.exit(f"error: {path} is not a readable checkpoint ({type(error).__name__})")
-    script = checkpoint.get("script") if isinstance(checkpoint, dict) else None
+    checkpoint = ppo.read_checkpoint(str(path))  # the same reading, and errors, as every agent script
+    script = checkpoint.get("script")
     if script not in SCRIPTS:
         sys.exit(f"error: {path} is not a checkpoint of one of {', '.join(SCRIPTS)}")
     module = importlib.import_module(script)
     env_id = checkpoint["args"]["env"]
     probe = gym.make(env_id)
+    probe.close()
     agent = module.Agent(probe.observation_space.shape[0], probe.action_space.shape[0])
     try:
         agent.load_state_dict(checkpoint["agent"])
