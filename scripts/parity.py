@@ -1,0 +1,234 @@
+"""Side-by-side learning benchmark: CleanRL's `ppo_continuous_action.py` against our `ppo.py`.
+
+    python scripts/parity.py run --cleanrl ~/cleanrl/cleanrl/ppo_continuous_action.py --out ~/parity \\
+        --envs Hopper-v5 Walker2d-v5 --seeds 1 2 3 4 5 --workers 2              # episodic tasks
+    python scripts/parity.py run ... --dense --envs Hopper-v5                    # the dense task
+    python scripts/parity.py run ... --variants ppo ppo_clip10 --no-cleanrl      # our ablations only
+    python scripts/parity.py table ~/parity --out docs/parity_table.md           # the tables
+
+CleanRL's file is run from the path given, unchanged (its code stays outside this repo), under three
+shims that let its Gymnasium-0.29 code run on Gymnasium 1.x with the semantics it was written for:
+SyncVectorEnv autoresets in the same step (0.29's behaviour; 1.x's default would add a dummy
+transition per episode), `infos["final_info"]` is the list of per-env dicts its logging loop reads,
+and `TransformObservation` gets the observation space that 1.x requires. On the episodic task our
+`wrappers.EpisodicReward` goes right after its `RecordEpisodeStatistics` (so the logged return is the
+true dense sum, as in ours). torch runs on one thread in both (the default of 2 stalls on 2 cores).
+
+Our variants are `ppo.py` with one change each, patched in at import (the agent script stays as it
+is); each is named by its CleanRL counterpart:
+- `ppo`: the script as it is;
+- `ppo_clip10`: the scaled reward clipped to [-10, 10], as CleanRL's TransformReward does;
+- `ppo_per_step_stats`: the reward statistics take in each step before its reward is divided, as
+  CleanRL's NormalizeReward does, instead of a rollout at a time;
+- `ppo_torch_sampling`: actions drawn with torch (its global RNG) instead of numpy.
+
+Each (variant, env, seed) is one subprocess in OUT/{variant}/{env}/seed{S}/ with its console log; a run
+that exits 0 leaves a `done` file there and a restarted call skips it. `table` reads every finished
+run's `charts/episodic_return`, takes each seed's final return (the mean over the episodes that end in
+its last 10% of steps, as scripts/plot.py does), and tabulates per (task, variant) the seeds, mean ±
+std (ddof 1) and per-seed finals, and each variant against CleanRL: the difference of means with
+Welch's 95% t-interval and p-value (two-sided; with 5 seeds a side only a large gap is detectable).
+"""
+
+import argparse
+import os
+import runpy
+import subprocess
+import sys
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+VARIANTS = ("ppo", "ppo_clip10", "ppo_per_step_stats", "ppo_torch_sampling")
+CLEANRL = "cleanrl_ppo"
+
+
+def patch_ppo(variant: str):
+    """Import ppo.py with the one change that `variant` names."""
+    import ppo
+    import torch
+
+    if variant == "ppo_clip10":
+        scale = ppo.ReturnScaler.__call__
+        ppo.ReturnScaler.__call__ = lambda self, rewards, dones: np.clip(scale(self, rewards, dones), -10, 10)
+    elif variant == "ppo_per_step_stats":
+        def per_step(self, rewards, dones):
+            scaled = np.zeros_like(rewards)
+            for step in range(len(rewards)):
+                self.discounted_return = self.discounted_return * self.gamma + rewards[step]
+                self.return_rms.update(self.discounted_return[None])
+                scaled[step] = rewards[step] / np.sqrt(self.return_rms.var + 1e-8)
+                self.discounted_return[dones[step]] = 0.0
+            return scaled
+        ppo.ReturnScaler.__call__ = per_step
+    elif variant == "ppo_torch_sampling":
+        def torch_sample(actor, obs, rng):
+            w1, b1, w2, b2, w3, b3, logstd = map(torch.from_numpy, actor)
+            mean = torch.tanh(torch.tanh(torch.from_numpy(obs) @ w1.T + b1) @ w2.T + b2) @ w3.T + b3
+            return torch.normal(mean, torch.exp(logstd).expand_as(mean)).numpy()
+        ppo.sample_action = torch_sample
+    elif variant != "ppo":
+        sys.exit(f"error: unknown variant {variant!r}; choose from {', '.join(VARIANTS)}")
+    return ppo
+
+
+def run_cleanrl(script: str, episodic: bool, argv: list[str]) -> None:
+    """Run CleanRL's script in this process under the Gymnasium-1.x shims (see the module docstring)."""
+    import gymnasium as gym
+    import torch
+
+    from wrappers import EpisodicReward
+
+    torch.set_num_threads(1)
+    record_statistics = gym.wrappers.RecordEpisodeStatistics
+    if episodic:
+        gym.wrappers.RecordEpisodeStatistics = lambda env, **kwargs: EpisodicReward(record_statistics(env, **kwargs))
+    transform = gym.wrappers.TransformObservation
+    gym.wrappers.TransformObservation = lambda env, f, space=None: transform(env, f, space or env.observation_space)
+
+    class SameStepVectorEnv(gym.vector.SyncVectorEnv):
+        def __init__(self, env_fns, **kwargs):
+            super().__init__(env_fns, autoreset_mode=gym.vector.AutoresetMode.SAME_STEP, **kwargs)
+
+        def step(self, actions):
+            obs, rewards, terminations, truncations, infos = super().step(actions)
+            if "final_info" in infos:
+                final, ended = infos["final_info"], infos["final_info"].get("_episode", np.zeros(self.num_envs, bool))
+                infos = {**infos, "final_info": [
+                    {"episode": {"r": final["episode"]["r"][i], "l": final["episode"]["l"][i]}} if ended[i] else None
+                    for i in range(self.num_envs)]}
+            return obs, rewards, terminations, truncations, infos
+
+    gym.vector.SyncVectorEnv = SameStepVectorEnv
+    sys.argv = [script, *argv]
+    runpy.run_path(script, run_name="__main__")
+
+
+def job_commands(args) -> list[tuple[Path, list[str]]]:
+    """(job directory, command) for every run the call asks for: per task, seed by seed CleanRL's run
+    and the first variant's, then the other variants', so a cut-short call has whole comparisons first."""
+    suffix = "_dense" if args.dense else ""
+    order = [(CLEANRL, seed) for seed in args.seeds] if args.cleanrl else []
+    order = sorted(order + [(args.variants[0], seed) for seed in args.seeds], key=lambda job: job[1])
+    order += [(variant, seed) for variant in args.variants[1:] for seed in args.seeds]
+    jobs = []
+    for env in args.envs:
+        for agent, seed in order:
+            job_dir = args.out / (agent + suffix) / env / f"seed{seed}"
+            flags = ["--seed", str(seed), "--total-timesteps", str(args.total_timesteps), "--exp-name", agent + suffix]
+            if agent == CLEANRL:
+                command = [sys.executable, __file__, "_cleanrl", str(args.cleanrl.resolve()),
+                           *([] if args.dense else ["--episodic"]), "--", "--env-id", env, "--no-cuda", *flags]
+            else:
+                command = [sys.executable, __file__, "_ours", agent, "--", "--env", env, "--runs-dir",
+                           str(job_dir / "runs"), *(["--no-episodic"] if args.dense else []), *flags]
+            jobs.append((job_dir, command))
+    return jobs
+
+
+def run_job(job_dir: Path, command: list[str]) -> str:
+    if (job_dir / "done").exists():
+        return f"skip  {job_dir}"
+    job_dir.mkdir(parents=True, exist_ok=True)
+    for stale in (job_dir / "runs").glob("*"):  # an interrupted run starts again: set its events aside
+        stale.rename(job_dir / f"incomplete_{stale.name}")
+    with open(job_dir / "log.txt", "w") as log:
+        code = subprocess.run(command, cwd=job_dir, stdout=log, stderr=subprocess.STDOUT,
+                              env={**os.environ, "OMP_NUM_THREADS": "1"}).returncode
+    if code == 0:
+        (job_dir / "done").touch()
+        return f"done  {job_dir}"
+    return f"FAIL  {job_dir} (exit {code}, see log.txt)"
+
+
+def welch(a: np.ndarray, b: np.ndarray) -> tuple[float, float, float, float]:
+    """mean(a) - mean(b), its Welch 95% t-interval, and the two-sided p-value of a zero difference."""
+    from scipy import stats
+
+    diff = a.mean() - b.mean()
+    va, vb = a.var(ddof=1) / len(a), b.var(ddof=1) / len(b)
+    dof = (va + vb) ** 2 / (va ** 2 / (len(a) - 1) + vb ** 2 / (len(b) - 1))
+    half = stats.t.ppf(0.975, dof) * np.sqrt(va + vb)
+    return diff, diff - half, diff + half, float(stats.ttest_ind(a, b, equal_var=False).pvalue)
+
+
+def table(folders: list[Path]) -> str:
+    from plot import final_return, load_runs
+
+    runs = load_runs(folders)
+    finals = {key: np.array([final_return(steps, returns) for _, steps, returns in sorted(group, key=lambda r: r[0])])
+              for key, group in runs.items()}
+    seeds = {key: [seed for seed, _, _ in sorted(group, key=lambda r: r[0])] for key, group in runs.items()}
+    lines = ["| task | agent | seeds | final return, mean ± std (ddof 1) | per seed | minus CleanRL [Welch 95% CI], p |",
+             "|---|---|---|---|---|---|"]
+    for env, agent in sorted(finals, key=lambda key: (key[1].endswith("_dense"), key[0], key[1] != CLEANRL
+                                                       and key[1] != CLEANRL + "_dense", key[1])):
+        values = finals[(env, agent)]
+        task = f"{env} {'dense' if agent.endswith('_dense') else 'episodic'}"
+        std = f"{values.std(ddof=1):.1f}" if len(values) > 1 else "n/a"
+        reference = finals.get((env, CLEANRL + ("_dense" if agent.endswith("_dense") else "")))
+        versus = ""
+        if not agent.startswith(CLEANRL) and reference is not None and len(values) > 1 and len(reference) > 1:
+            diff, low, high, p = welch(values, reference)
+            versus = f"{diff:+.1f} [{low:+.1f}, {high:+.1f}], p = {p:.2f}"
+        per_seed = ", ".join(f"{seed}: {value:.0f}" for seed, value in zip(seeds[(env, agent)], values))
+        lines.append(f"| {task} | {agent} | {len(values)} | {values.mean():.1f} ± {std} | {per_seed} | {versus} |")
+    return "\n".join(lines) + "\n"
+
+
+def main() -> None:
+    if len(sys.argv) > 1 and sys.argv[1] == "_ours":  # one of our runs: `_ours VARIANT -- ppo.py flags`
+        module = patch_ppo(sys.argv[2])
+        sys.argv = ["ppo.py", *sys.argv[4:]]
+        module.main()
+        return
+    if len(sys.argv) > 1 and sys.argv[1] == "_cleanrl":  # `_cleanrl SCRIPT [--episodic] -- its flags`
+        split = sys.argv.index("--")
+        run_cleanrl(sys.argv[2], "--episodic" in sys.argv[3:split], sys.argv[split + 1:])
+        return
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    commands = parser.add_subparsers(dest="command", required=True)
+    run = commands.add_parser("run", help="run the benchmark's missing runs")
+    run.add_argument("--cleanrl", type=Path, help="path of CleanRL's ppo_continuous_action.py")
+    run.add_argument("--no-cleanrl", action="store_true", help="run only our variants")
+    run.add_argument("--variants", nargs="+", default=["ppo"], choices=VARIANTS)
+    run.add_argument("--envs", nargs="+", default=["Hopper-v5"])
+    run.add_argument("--seeds", nargs="+", type=int, default=[1, 2, 3, 4, 5])
+    run.add_argument("--total-timesteps", type=int, default=1_000_000)
+    run.add_argument("--dense", action="store_true", help="the dense task instead of the episodic one")
+    run.add_argument("--workers", type=int, default=2)
+    run.add_argument("--out", type=Path, required=True)
+    tab = commands.add_parser("table", help="tabulate the finished runs")
+    tab.add_argument("folders", nargs="+", type=Path)
+    tab.add_argument("--out", type=Path, help="also write the table to this file")
+    args = parser.parse_args()
+
+    if args.command == "table":
+        if missing := [str(f) for f in args.folders if not f.is_dir()]:
+            parser.error(f"no such folder: {' '.join(missing)}")
+        text = table(args.folders)
+        print(text, end="")
+        if args.out:
+            args.out.write_text(text)
+        return
+    if args.no_cleanrl:
+        args.cleanrl = None
+    elif args.cleanrl is None or not args.cleanrl.is_file():
+        parser.error(f"--cleanrl must name CleanRL's ppo_continuous_action.py (got {args.cleanrl}), or give --no-cleanrl")
+    if args.workers < 1:
+        parser.error(f"--workers must be at least 1, got {args.workers}")
+    jobs = job_commands(args)
+    with ThreadPoolExecutor(args.workers) as pool:
+        for line in pool.map(lambda job: run_job(*job), jobs):
+            print(line, flush=True)
+    failed = sum(not (job_dir / "done").exists() for job_dir, _ in jobs)
+    print(f"parity: {len(jobs)} runs, {len(jobs) - failed} done, {failed} failed")
+    sys.exit(1 if failed else 0)
+
+
+if __name__ == "__main__":
+    main()
