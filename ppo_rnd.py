@@ -26,6 +26,14 @@ Where this differs from CleanRL's maths, on purpose (each said again at its line
 not clipped at 10 (it would flatten episodic rewards), a time-limit truncation is bootstrapped on the
 dense task, and the reward-scaling statistics take in a rollout at a time.
 
+Seeds side by side (``--num-seeds S``): one process trains seeds seed, seed+1, ..., seed+S-1 as
+independent agents. Every tensor of the agent has a leading seed axis: the networks' weights are
+(S, out, in) and run as batched matmuls, the rollout buffers are (steps, S, envs, ...), and the
+statistics, the optimiser state, the gradient-norm clip, the advantage normalisation, the target-KL
+stop and the RNG streams are per seed. A 1-seed run is the same code with S = 1. Seed k has its own
+envs, its own run directory and checkpoint, and writes what a 1-seed run of that seed writes: the
+update is bound by per-op overhead, not arithmetic, so S seeds cost far less than S processes.
+
 Speed (the same maths, run elsewhere):
 - the rollout runs the actor in numpy (a 2x64 MLP at batch size 1 costs far less there than in torch,
   whose per-op overhead dominates at that size);
@@ -40,6 +48,7 @@ import os
 import random
 import sys
 import time
+import warnings
 from collections import deque
 from dataclasses import dataclass
 from functools import partial
@@ -73,7 +82,10 @@ class Args:
     save_every: int = 10
     """write the run directory's checkpoint.pt every this many iterations, and at the end"""
     resume: str | None = None
-    """continue the run in this run directory from its checkpoint, with the run's own flags"""
+    """continue the run in this run directory from its checkpoint, with the run's own flags (with
+    --num-seeds, any one seed's directory resumes all the seeds of its process)"""
+    num_seeds: int = 1
+    """train seeds seed, seed+1, ..., seed+num_seeds-1 side by side in this process, each in its own run directory"""
 
     # Algorithm specific arguments
     env: str = "Hopper-v5"
@@ -130,7 +142,7 @@ class Args:
 def check_args(args: Args) -> None:
     """Stop with a one-line error naming the first bad value, before anything is built."""
     for flag in ("total_timesteps", "num_envs", "num_steps", "num_minibatches", "update_epochs",
-                 "torch_threads", "save_every", "learning_rate", "clip_coef", "max_grad_norm",
+                 "torch_threads", "save_every", "learning_rate", "clip_coef", "max_grad_norm", "num_seeds",
                  "rnd_lr", "rnd_output_dim", "rnd_num_minibatches"):
         if not getattr(args, flag) > 0:
             sys.exit(f"error: --{flag.replace('_', '-')} must be > 0, got {getattr(args, flag)}")
@@ -139,6 +151,8 @@ def check_args(args: Args) -> None:
             sys.exit(f"error: --{flag.replace('_', '-')} must be >= 0, got {getattr(args, flag)}")
     if args.seed < 0:
         sys.exit(f"error: --seed must be >= 0, got {args.seed}")
+    if args.track and args.num_seeds > 1:
+        sys.exit(f"error: --track logs one W&B run per process; it needs --num-seeds 1, got {args.num_seeds}")
     if not args.exp_name or "/" in args.exp_name:
         sys.exit(f"error: --exp-name {args.exp_name!r} must be a non-empty name without '/'")
     if not 0 < args.gamma <= 1:
@@ -189,132 +203,207 @@ def check_spaces(envs: gym.vector.VectorEnv, env_id: str) -> None:
 
 
 class RunningMeanStd:
-    """Running mean and variance of a stream, merged batch by batch (the batch form of Welford's
-    update: the same statistics as Gymnasium's normalisation wrappers, in fewer numpy calls)."""
+    """Running mean and variance of one stream per seed, merged batch by batch (the batch form of
+    Welford's update: the same statistics as Gymnasium's normalisation wrappers, in fewer numpy calls).
 
-    def __init__(self, shape=()):
-        self.mean = np.zeros(shape)
-        self.var = np.ones(shape)
+    The statistics have shape (S, *shape), a batch (S, batch size, *shape): seed k's row takes in only
+    seed k's samples. Every seed takes in the same number of samples, so one count serves them all.
+    """
+
+    def __init__(self, num_seeds: int, shape=()):
+        self.mean = np.zeros((num_seeds, *shape))
+        self.var = np.ones((num_seeds, *shape))
         self.count = 1e-4
 
     def update(self, batch: np.ndarray) -> None:
-        total = self.count + batch.shape[0]
-        new_mean = self.mean + (batch.mean(0) - self.mean) * (batch.shape[0] / total)
-        self.var = (self.var * self.count + ((batch - self.mean) * (batch - new_mean)).sum(0)) / total
+        total = self.count + batch.shape[1]
+        new_mean = self.mean + (batch.mean(1) - self.mean) * (batch.shape[1] / total)
+        deviations = (batch - np.expand_dims(self.mean, 1)) * (batch - np.expand_dims(new_mean, 1))
+        self.var = (self.var * self.count + deviations.sum(1)) / total
         self.mean, self.count = new_mean, total
 
-    def normalize(self, x: np.ndarray, clip: float) -> np.ndarray:
-        """Whiten x by the statistics and clip it to [-clip, clip], as float32 network input."""
-        return np.clip((x - self.mean) / np.sqrt(self.var + 1e-8), -clip, clip).astype(np.float32)
+    def normalize(self, x: np.ndarray, clip: float, rows: slice = slice(None)) -> np.ndarray:
+        """Whiten x, of shape (S, batch, *shape), by each seed's statistics and clip it to [-clip, clip],
+        as float32 network input; with rows, x holds only those seeds' batches."""
+        mean, var = np.expand_dims(self.mean[rows], 1), np.expand_dims(self.var[rows], 1)
+        return np.clip((x - mean) / np.sqrt(var + 1e-8), -clip, clip).astype(np.float32)
 
-    def state_dict(self) -> dict:
-        return {"mean": torch.as_tensor(self.mean), "var": torch.as_tensor(self.var), "count": self.count}
+    def state_dict(self, seed_index: int) -> dict:
+        """One seed's statistics, as a 1-seed run saves its own."""
+        rows = slice(seed_index, seed_index + 1)
+        return {"mean": torch.as_tensor(self.mean[rows]), "var": torch.as_tensor(self.var[rows]), "count": self.count}
 
-    def load_state_dict(self, state: dict) -> None:
-        self.mean, self.var, self.count = state["mean"].numpy(), state["var"].numpy(), state["count"]
+    def load_state_dicts(self, states: list[dict]) -> None:
+        """The seeds' statistics, one state_dict per seed, in seed order."""
+        self.mean = np.concatenate([state["mean"].numpy() for state in states])
+        self.var = np.concatenate([state["var"].numpy() for state in states])
+        self.count = states[0]["count"]
 
 
 class ReturnScaler:
-    """Divide a reward stream by the running std of its discounted return (CleanRL's NormalizeReward),
-    once per rollout: the statistics take in the rollout's returns, then divide all its rewards.
+    """Divide a reward stream by the running std of its discounted sum (CleanRL's NormalizeReward), once
+    per rollout: the statistics take in the rollout's sums, then divide all its rewards.
+
+    The discounted sum runs on across episode ends, as in CleanRL's NormalizeReward (Gymnasium's zeroes
+    it only at a terminal step, before adding that step's reward, so each episode's tail carries into the
+    next). It then has the scale of the discounted return the critic regresses, wherever in an episode
+    the reward comes: an episodic reward's spike G is followed by gamma*G, gamma^2*G, ..., the mirror of
+    the value targets gamma^k*G before it. Cut at every episode's end (as this scaler did until the
+    parity study, docs/parity.md), it saw only the bare spike, divided by ~sqrt(50 / episode length)
+    times less, and ppo.py stalled near 200 on episodic Hopper while CleanRL's PPO climbed.
 
     An episodic reward is one spike of the size of a whole episode's return (hundreds to thousands),
-    which would swamp the value loss unscaled; one global divisor keeps the ranking of episodes. The
-    scaled spike is about sqrt(episode length), so unlike CleanRL we do not clip it at 10: that would
-    give every episode longer than ~100 steps the same reward and erase the signal that ranks them.
+    which would swamp the value loss unscaled; one global divisor keeps the ranking of episodes. Unlike
+    CleanRL we do not clip the scaled reward at 10, so that no two episodes are made equal.
     """
 
-    def __init__(self, num_envs: int, gamma: float):
-        self.return_rms = RunningMeanStd()
-        self.discounted_return = np.zeros(num_envs)
+    def __init__(self, num_seeds: int, num_envs: int, gamma: float):
+        self.return_rms = RunningMeanStd(num_seeds)
+        self.discounted_sum = np.zeros((num_seeds, num_envs))
         self.gamma = gamma
 
-    def __call__(self, rewards: np.ndarray, dones: np.ndarray) -> np.ndarray:
-        returns = np.zeros_like(rewards)
+    def __call__(self, rewards: np.ndarray) -> np.ndarray:
+        """Scale a (steps, S, envs) rollout of rewards, each seed by its own statistics."""
+        sums = np.zeros_like(rewards)
         for step in range(len(rewards)):
-            self.discounted_return = self.discounted_return * self.gamma + rewards[step]
-            returns[step] = self.discounted_return
-            self.discounted_return[dones[step]] = 0.0
-        self.return_rms.update(returns.reshape(-1))
-        return rewards / np.sqrt(self.return_rms.var + 1e-8)
+            self.discounted_sum = self.discounted_sum * self.gamma + rewards[step]
+            sums[step] = self.discounted_sum
+        self.return_rms.update(sums.transpose(1, 0, 2).reshape(sums.shape[1], -1))
+        return rewards / np.sqrt(self.return_rms.var + 1e-8)[:, None]
 
 
-def layer_init(layer: nn.Linear, std: float = np.sqrt(2), bias_const: float = 0.0) -> nn.Linear:
-    torch.nn.init.orthogonal_(layer.weight, std)
+def layer_init(layer: nn.Linear, generator: torch.Generator, std: float = np.sqrt(2), bias_const: float = 0.0) -> nn.Linear:
+    """Orthogonal weights drawn from one seed's generator, constant biases (CleanRL's init)."""
+    torch.nn.init.orthogonal_(layer.weight, std, generator=generator)
     torch.nn.init.constant_(layer.bias, bias_const)
     return layer
+
+
+class SeedMLP(nn.Module):
+    """An MLP for S seeds side by side: layer i's weight is (S, out, in), its input (S, batch, in).
+
+    Built from each seed's own nn.Linear layers, so seed k's initial weights are those a 1-seed run of
+    seed k draws; each layer then runs as one batched matmul over the seeds.
+    """
+
+    def __init__(self, layers_per_seed: list[list[nn.Linear]], activation=torch.tanh):
+        super().__init__()
+        self.activation = activation
+        self.weights = nn.ParameterList([nn.Parameter(torch.stack([layers[i].weight.detach() for layers in layers_per_seed]))
+                                         for i in range(len(layers_per_seed[0]))])
+        self.biases = nn.ParameterList([nn.Parameter(torch.stack([layers[i].bias.detach() for layers in layers_per_seed]))
+                                        for i in range(len(layers_per_seed[0]))])
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        for i, (weight, bias) in enumerate(zip(self.weights, self.biases)):
+            x = torch.baddbmm(bias.unsqueeze(1), x, weight.transpose(1, 2))
+            if i < len(self.weights) - 1:
+                x = self.activation(x)
+        return x
 
 
 LOG_SQRT_2PI = 0.5 * np.log(2 * np.pi)
 
 
 class Agent(nn.Module):
-    def __init__(self, obs_dim: int, act_dim: int):
+    """The actor and critic of S seeds; seed k's weights are drawn from generators[k]."""
+
+    def __init__(self, obs_dim: int, act_dim: int, generators: list[torch.Generator]):
         super().__init__()
-        self.critic = nn.Sequential(
-            layer_init(nn.Linear(obs_dim, 64)), nn.Tanh(),
-            layer_init(nn.Linear(64, 64)), nn.Tanh(),
-            layer_init(nn.Linear(64, 1), std=1.0),
-        )
-        self.actor_mean = nn.Sequential(
-            layer_init(nn.Linear(obs_dim, 64)), nn.Tanh(),
-            layer_init(nn.Linear(64, 64)), nn.Tanh(),
-            layer_init(nn.Linear(64, act_dim), std=0.01),
-        )
-        self.actor_logstd = nn.Parameter(torch.zeros(act_dim))
+        critics = [[layer_init(nn.Linear(obs_dim, 64), g), layer_init(nn.Linear(64, 64), g),
+                    layer_init(nn.Linear(64, 1), g, std=1.0)] for g in generators]
+        actors = [[layer_init(nn.Linear(obs_dim, 64), g), layer_init(nn.Linear(64, 64), g),
+                   layer_init(nn.Linear(64, act_dim), g, std=0.01)] for g in generators]
+        self.critic = SeedMLP(critics)
+        self.actor_mean = SeedMLP(actors)
+        self.actor_logstd = nn.Parameter(torch.zeros(len(generators), act_dim))
 
     def get_value(self, obs: torch.Tensor) -> torch.Tensor:
         return self.critic(obs).squeeze(-1)
 
     def log_prob(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         # The diagonal Gaussian's log-density written out: torch.distributions costs more than the maths.
-        z = (action - self.actor_mean(obs)) * torch.exp(-self.actor_logstd)
-        return (-0.5 * z.pow(2) - self.actor_logstd - LOG_SQRT_2PI).sum(-1)
+        logstd = self.actor_logstd.unsqueeze(1)
+        z = (action - self.actor_mean(obs)) * torch.exp(-logstd)
+        return (-0.5 * z.pow(2) - logstd - LOG_SQRT_2PI).sum(-1)
 
     def entropy(self) -> torch.Tensor:
-        # The log-std does not depend on the state, so neither does the entropy.
-        return (self.actor_logstd + 0.5 + LOG_SQRT_2PI).sum()
+        # The log-std does not depend on the state, so neither does the entropy: one per seed.
+        return (self.actor_logstd + 0.5 + LOG_SQRT_2PI).sum(-1)
 
     def numpy_actor(self) -> list[np.ndarray]:
         """The actor's parameters as numpy arrays that share the tensors' memory (no copy)."""
-        params = [p for layer in self.actor_mean if isinstance(layer, nn.Linear) for p in (layer.weight, layer.bias)]
+        params = [p for layer in zip(self.actor_mean.weights, self.actor_mean.biases) for p in layer]
         return [p.detach().numpy() for p in params] + [self.actor_logstd.detach().numpy()]
 
 
-def flatten_parameters(module: nn.Module) -> nn.Parameter:
-    """Move all of a module's parameters, and their gradients, into one flat tensor each.
+def flatten_parameters(module: nn.Module) -> tuple[list[nn.Parameter], torch.Tensor]:
+    """Move all of a module's parameters, and their gradients, into one (S, P) tensor each: row k holds
+    seed k's parameters.
 
-    Each layer's tensors become views into the flat ones, so the maths is unchanged, but gradient
-    clipping and Adam then take one op on one tensor instead of one per layer tensor, which counts for
-    these small networks, whose update is bound by per-op overhead. Train the returned parameter (its
-    .grad is the flat gradient); zero it with zero_grad(set_to_none=False) so that the views stay in place.
+    Each layer's tensors become views into the flat ones, so the maths is unchanged, but Adam and the
+    gradient clip then take one op for all the seeds instead of one per layer tensor, which counts for
+    these small networks, whose update is bound by per-op overhead. Returns one trainable parameter per
+    seed (row k, its .grad row k of the flat gradient) and the flat gradient: zero that in place, so
+    that the views stay in place.
     """
+    # With S > 1 each layer's view strides across the seeds' rows, which autograd's layout check reports
+    # once ("do not obey the gradient layout contract"); the gradient still accumulates in place into
+    # the view (tests/test_ppo.py checks the training against per-tensor Adam), which is all this needs.
+    warnings.filterwarnings("ignore", message="grad and param do not obey the gradient layout contract")
     params = list(module.parameters())
-    flat = nn.Parameter(torch.cat([p.detach().reshape(-1) for p in params]))
-    flat.grad = torch.zeros_like(flat)
+    num_seeds = params[0].shape[0]
+    flat = torch.cat([p.detach().reshape(num_seeds, -1) for p in params], dim=1)
+    grad = torch.zeros_like(flat)
     offset = 0
     for p in params:
-        p.data = flat.data[offset:offset + p.numel()].view_as(p)
-        p.grad = flat.grad[offset:offset + p.numel()].view_as(p)
-        offset += p.numel()
-    return flat
+        width = p[0].numel()
+        p.data = flat[:, offset:offset + width].view_as(p)
+        p.grad = grad[:, offset:offset + width].view_as(p)
+        offset += width
+    seed_params = [nn.Parameter(row) for row in flat]
+    for seed_param, grad_row in zip(seed_params, grad):
+        seed_param.grad = grad_row
+    return seed_params, grad
 
 
-def sample_action(actor: list[np.ndarray], obs: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    """Draw a ~ N(mean(obs), std) with the numpy copy of the actor (the rollout's hot path)."""
+def seed_rows(state: dict, seed_index: int) -> dict:
+    """One seed's rows of a state_dict whose tensors all have a leading seed axis: what a 1-seed run saves."""
+    return {name: tensor[seed_index:seed_index + 1].clone() for name, tensor in state.items()}
+
+
+def stacked_rows(states: list[dict]) -> dict:
+    """The seeds' state_dicts (seed_rows of each), stacked back along the seed axis."""
+    return {name: torch.cat([state[name] for state in states]) for name in states[0]}
+
+
+def clip_grad_norms(grad: torch.Tensor, max_norm: float) -> None:
+    """Scale each seed's gradient (a row of the flat gradient) to a norm of at most max_norm, as
+    nn.utils.clip_grad_norm_ does for one: per seed, never one norm over all the seeds."""
+    norms = torch.linalg.vector_norm(grad, dim=1, keepdim=True)
+    grad.mul_((max_norm / (norms + 1e-6)).clamp(max=1.0))
+
+
+def sample_action(actor: list[np.ndarray], obs: np.ndarray, rngs: list[np.random.Generator]) -> np.ndarray:
+    """Draw a ~ N(mean(obs), std) with the numpy copy of the actors (the rollout's hot path): obs is
+    (S, envs, obs_dim), and seed k's noise comes from rngs[k]."""
     w1, b1, w2, b2, w3, b3, logstd = actor
-    hidden = np.tanh(np.tanh(obs @ w1.T + b1) @ w2.T + b2)
-    mean = hidden @ w3.T + b3
-    return mean + np.exp(logstd) * rng.standard_normal(mean.shape, dtype=np.float32)
+    hidden = np.tanh(np.tanh(obs @ w1.transpose(0, 2, 1) + b1[:, None]) @ w2.transpose(0, 2, 1) + b2[:, None])
+    mean = hidden @ w3.transpose(0, 2, 1) + b3[:, None]
+    noise = np.stack([rng.standard_normal(mean.shape[1:], dtype=np.float32) for rng in rngs])
+    return mean + np.exp(logstd)[:, None] * noise
 
 
-def rnd_network(obs_dim: int, output_dim: int) -> nn.Sequential:
-    """The target f and the predictor f^ share this 2x64 shape (Sec. 5.1); each gets its own random init."""
-    return nn.Sequential(
-        layer_init(nn.Linear(obs_dim, 64)), nn.ReLU(),
-        layer_init(nn.Linear(64, 64)), nn.ReLU(),
-        layer_init(nn.Linear(64, output_dim)),
-    )
+def seed_major(rollout: np.ndarray) -> np.ndarray:
+    """A (steps, S, envs, ...) rollout as (S, steps * envs, ...): each seed's batch, in time order."""
+    return np.ascontiguousarray(np.swapaxes(rollout, 0, 1).reshape(rollout.shape[1], -1, *rollout.shape[3:]))
+
+
+def rnd_network(obs_dim: int, output_dim: int, generators: list[torch.Generator]) -> SeedMLP:
+    """The target f and the predictor f^ share this 2x64 ReLU shape (Sec. 5.1); each gets its own random
+    init, per seed from that seed's generator."""
+    return SeedMLP([[layer_init(nn.Linear(obs_dim, 64), g), layer_init(nn.Linear(64, 64), g),
+                     layer_init(nn.Linear(64, output_dim), g)] for g in generators], activation=torch.relu)
 
 
 def rnd_input(raw_obs: np.ndarray, rnd_obs_rms: RunningMeanStd) -> torch.Tensor:
@@ -323,31 +412,33 @@ def rnd_input(raw_obs: np.ndarray, rnd_obs_rms: RunningMeanStd) -> torch.Tensor:
 
 
 def rnd_bonus(predictor: nn.Module, target: nn.Module, inputs: torch.Tensor) -> torch.Tensor:
-    """r_exp = ||f^(s') - f(s')||^2 (paper Sec. 3.3), for a whole batch at once."""
+    """r_exp = ||f^(s') - f(s')||^2 (paper Sec. 3.3), for a whole (S, batch) at once."""
     with torch.no_grad():
         return (predictor(inputs) - target(inputs)).pow(2).sum(-1)
 
 
-def train_predictor(predictor: nn.Module, target: nn.Module, optimizer: torch.optim.Optimizer,
-                    inputs: torch.Tensor, epochs: int, num_minibatches: int, update_proportion: float) -> float:
-    """Regress f^ onto the fixed f; return the mean loss. Each minibatch trains on a random
+def train_predictor(predictor: nn.Module, target: nn.Module, optimizer: torch.optim.Optimizer, inputs: torch.Tensor,
+                    epochs: int, num_minibatches: int, update_proportion: float,
+                    generators: list[torch.Generator]) -> np.ndarray:
+    """Regress f^ onto the fixed f; return each seed's mean loss. Each minibatch trains on a random
     `update_proportion` of its samples (the reference RND's mask, which slows the predictor so that the
-    bonus does not vanish at once)."""
+    bonus does not vanish at once). inputs is (S, batch, obs_dim); seed k shuffles with generators[k]."""
     with torch.no_grad():
         targets = target(inputs)
-    minibatch_size = len(inputs) // num_minibatches
+    minibatch_size = inputs.shape[1] // num_minibatches
     kept = max(1, int(minibatch_size * update_proportion))
+    each_seed = torch.arange(len(inputs)).unsqueeze(1)
     losses = []
     for _ in range(epochs):
-        perm = torch.randperm(len(inputs))
+        perm = torch.stack([torch.randperm(inputs.shape[1], generator=generator) for generator in generators])
         for start in range(0, minibatch_size * num_minibatches, minibatch_size):
-            mb = perm[start:start + minibatch_size][:kept]  # a random subset: perm is random
-            loss = (predictor(inputs[mb]) - targets[mb]).pow(2).sum(-1).mean()
-            optimizer.zero_grad()
-            loss.backward()
+            mb = perm[:, start:start + minibatch_size][:, :kept]  # a random subset: perm is random
+            loss = (predictor(inputs[each_seed, mb]) - targets[each_seed, mb]).pow(2).sum(-1).mean(1)
+            optimizer.zero_grad(set_to_none=False)
+            loss.sum().backward()  # each seed's predictor gets the gradient of its own loss
             optimizer.step()
             losses.append(loss.detach())
-    return torch.stack(losses).mean().item()
+    return torch.stack(losses).mean(0).numpy()
 
 
 def truncation_bootstraps(terminations: np.ndarray, truncations: np.ndarray, episodic: bool) -> np.ndarray:
@@ -369,10 +460,11 @@ def compute_advantages(rewards: np.ndarray, values: np.ndarray, next_value: np.n
     """Generalised advantage estimation (Schulman et al. 2016) over a (steps, envs) rollout.
 
     dones[t] marks that the episode ended at step t (the next observation starts a new one);
-    next_value is V of the observation that follows the rollout.
+    next_value is V of the observation that follows the rollout. Any axes after the first (seeds, envs)
+    are independent streams.
     """
     advantages = np.zeros_like(rewards)
-    last_gae = np.zeros(rewards.shape[1])
+    last_gae = np.zeros(rewards.shape[1:])
     for step in reversed(range(rewards.shape[0])):
         following_value = next_value if step == rewards.shape[0] - 1 else values[step + 1]
         nonterminal = 1.0 - dones[step]
@@ -383,18 +475,21 @@ def compute_advantages(rewards: np.ndarray, values: np.ndarray, next_value: np.n
 
 
 def check_finite(name: str, value, global_step: int) -> None:
-    """Stop at the first non-finite value, before it reaches a checkpoint: the last one stays good."""
+    """Stop at the first non-finite value, before it reaches a checkpoint: the last one stays good. With
+    several seeds in the process all of them stop (each keeps its last checkpoint)."""
     if not np.all(np.isfinite(value)):
         sys.exit(f"error: non-finite {name} at step {global_step}; the run stopped and its last checkpoint "
                  "(from before this iteration) is kept")
 
 
-def save_checkpoint(run_dir: str, checkpoint: dict) -> None:
-    """Write run_dir/checkpoint.pt atomically (a temp file, then a rename): a kill mid-write leaves the
-    previous checkpoint whole."""
-    path = os.path.join(run_dir, "checkpoint.pt")
-    torch.save(checkpoint, path + ".tmp")
-    os.replace(path + ".tmp", path)
+def save_checkpoints(run_dirs: list[str], checkpoints: list[dict]) -> None:
+    """Write each seed's run_dir/checkpoint.pt atomically: every seed's temp file first, then the renames.
+    A kill while writing leaves every previous checkpoint whole; a kill between two renames leaves the
+    remaining seeds' new checkpoints complete in checkpoint.pt.tmp, which load_checkpoints completes."""
+    for run_dir, checkpoint in zip(run_dirs, checkpoints):
+        torch.save(checkpoint, os.path.join(run_dir, "checkpoint.pt.tmp"))
+    for run_dir in run_dirs:
+        os.replace(os.path.join(run_dir, "checkpoint.pt.tmp"), os.path.join(run_dir, "checkpoint.pt"))
 
 
 def read_checkpoint(path: str) -> dict:
@@ -417,6 +512,23 @@ def load_checkpoint(path: str, script: str) -> dict:
     return checkpoint
 
 
+def load_checkpoints(run_dir: str, script: str) -> tuple[list[str], list[dict]]:
+    """The run directories and checkpoints of every seed trained in the process that wrote run_dir
+    (one seed's directory names all of them; they lie side by side), all from the same iteration."""
+    first = load_checkpoint(os.path.join(run_dir, "checkpoint.pt"), script)
+    run_dirs = [os.path.join(os.path.dirname(os.path.abspath(run_dir)), name) for name in first.get("run_names", [])]
+    checkpoints = [load_checkpoint(os.path.join(path, "checkpoint.pt"), script) for path in run_dirs]
+    newest = max((checkpoint["iteration"] for checkpoint in checkpoints), default=None)
+    for index, path in enumerate(run_dirs):  # a kill between the renames of one save: complete them
+        pending = os.path.join(path, "checkpoint.pt.tmp")
+        if checkpoints[index]["iteration"] != newest and os.path.isfile(pending):
+            os.replace(pending, os.path.join(path, "checkpoint.pt"))
+            checkpoints[index] = load_checkpoint(os.path.join(path, "checkpoint.pt"), script)
+    if not checkpoints or len({checkpoint["iteration"] for checkpoint in checkpoints}) > 1:
+        sys.exit(f"error: {run_dir}/checkpoint.pt does not name a complete set of seeds' checkpoints; nothing was changed")
+    return run_dirs, checkpoints
+
+
 RESUME_MAY_CHANGE = ("resume", "runs_dir", "torch_threads", "save_every", "track", "wandb_project_name",
                      "wandb_entity")  # flags that do not change what the run computes
 
@@ -437,37 +549,45 @@ def main() -> None:
     args, unknown = tyro.cli(Args, return_unknown_args=True)
     if unknown:
         sys.exit(f"error: unrecognized arguments: {' '.join(unknown)} (see --help)")
-    checkpoint = None
+    checkpoints = None
     if args.resume:
-        checkpoint = load_checkpoint(os.path.join(args.resume, "checkpoint.pt"), "ppo_rnd")
-        args = resumed_args(args, checkpoint)
+        run_dirs, checkpoints = load_checkpoints(args.resume, "ppo_rnd")
+        args = resumed_args(args, checkpoints[0])
     check_args(args)
-    batch_size = args.num_envs * args.num_steps
+    num_seeds, num_envs = args.num_seeds, args.num_envs
+    seeds = [args.seed + index for index in range(num_seeds)]
+    batch_size = num_envs * args.num_steps  # per seed
     minibatch_size = batch_size // args.num_minibatches
     num_iterations = args.total_timesteps // batch_size
-    run_name = f"{args.env}__{args.exp_name}__{args.seed}__{int(time.time())}"
-    run_dir, duplicate = args.resume or os.path.join(args.runs_dir, run_name), 0
-    while not args.resume and os.path.exists(run_dir):  # never mix two runs' event files (same flags, same second)
-        duplicate += 1
-        run_dir = os.path.join(args.runs_dir, f"{run_name}_{duplicate}")
+    run_names = [f"{args.env}__{args.exp_name}__{seed}__{int(time.time())}" for seed in seeds]
+    if not args.resume:
+        run_dirs = []
+        for run_name in run_names:  # never mix two runs' event files (same flags, same second)
+            run_dir, duplicate = os.path.join(args.runs_dir, run_name), 0
+            while os.path.exists(run_dir):
+                duplicate += 1
+                run_dir = os.path.join(args.runs_dir, f"{run_name}_{duplicate}")
+            run_dirs.append(run_dir)
     if args.track:
         try:
             import wandb
         except ImportError:
             sys.exit("error: --track needs wandb: pip install wandb")
         wandb.init(project=args.wandb_project_name, entity=args.wandb_entity, sync_tensorboard=True,
-                   config=vars(args), name=run_name, save_code=True)
+                   config=vars(args), name=run_names[0], save_code=True)
 
     random.seed(args.seed)
     np.random.seed(args.seed)
     torch.manual_seed(args.seed)
     torch.set_num_threads(args.torch_threads)
-    rng = np.random.default_rng(args.seed)
+    rngs = [np.random.default_rng(seed) for seed in seeds]  # each seed's action noise
+    generators = [torch.Generator().manual_seed(seed) for seed in seeds]  # each seed's weights, then minibatches
 
     # SAME_STEP autoreset: the step that ends an episode already returns the next episode's first
     # observation (the last one is in infos["final_obs"]), so no dummy cross-episode transition exists.
+    # One vector env holds every seed's envs: env j of seed k is env k * num_envs + j.
     try:
-        envs = gym.vector.SyncVectorEnv([make_env(args.env, args.episodic) for _ in range(args.num_envs)],
+        envs = gym.vector.SyncVectorEnv([make_env(args.env, args.episodic) for _ in range(num_seeds * num_envs)],
                                         autoreset_mode=gym.vector.AutoresetMode.SAME_STEP, copy=False)
     except gym.error.Error as error:  # e.g. a registered task whose dependencies are not installed
         sys.exit(f"error: --env {args.env} cannot be made: {str(error).splitlines()[0]}")
@@ -476,65 +596,72 @@ def main() -> None:
     act_dim = envs.single_action_space.shape[0]
     act_low, act_high = envs.single_action_space.low, envs.single_action_space.high
 
-    agent = Agent(obs_dim, act_dim)
-    flat_params = flatten_parameters(agent)
-    optimizer = torch.optim.Adam([flat_params], lr=args.learning_rate, eps=1e-5, fused=True)
-    rnd_target = rnd_network(obs_dim, args.rnd_output_dim).requires_grad_(False)  # f: fixed for ever
-    rnd_predictor = rnd_network(obs_dim, args.rnd_output_dim)
-    rnd_optimizer = torch.optim.Adam(rnd_predictor.parameters(), lr=args.rnd_lr, fused=True)
-    rnd_obs_rms = RunningMeanStd(obs_dim)
+    agent = Agent(obs_dim, act_dim, generators)
+    seed_params, flat_grad = flatten_parameters(agent)
+    optimizer = torch.optim.Adam(seed_params, lr=args.learning_rate, eps=1e-5, fused=True)
+    rnd_target = rnd_network(obs_dim, args.rnd_output_dim, generators).requires_grad_(False)  # f: fixed for ever
+    rnd_predictor = rnd_network(obs_dim, args.rnd_output_dim, generators)
+    rnd_params, _ = flatten_parameters(rnd_predictor)
+    rnd_optimizer = torch.optim.Adam(rnd_params, lr=args.rnd_lr, fused=True)
+    rnd_obs_rms = RunningMeanStd(num_seeds, (obs_dim,))
 
     # Observation normalisation (CleanRL's NormalizeObservation + clip to [-10, 10]). MuJoCo state
     # components differ in scale by orders of magnitude; with an episodic reward the critic must
     # regress a return that appears only at the end from these inputs, so badly scaled inputs cost more.
-    obs_rms = RunningMeanStd(obs_dim)
+    obs_rms = RunningMeanStd(num_seeds, (obs_dim,))
     normalize = partial(obs_rms.normalize, clip=10.0)
 
     # Reward scaling (CleanRL's NormalizeReward): see ReturnScaler. The bonus gets its own scaler: the
     # reference RND divides it by the running std of its discounted return.
-    reward_scaler = ReturnScaler(args.num_envs, args.gamma)
-    bonus_scaler = ReturnScaler(args.num_envs, args.gamma)
+    reward_scaler = ReturnScaler(num_seeds, num_envs, args.gamma)
+    bonus_scaler = ReturnScaler(num_seeds, num_envs, args.gamma)
 
-    obs_buf = np.zeros((args.num_steps, args.num_envs, obs_dim), dtype=np.float32)
-    actions_buf = np.zeros((args.num_steps, args.num_envs, act_dim), dtype=np.float32)
-    rewards_buf = np.zeros((args.num_steps, args.num_envs))
-    dones_buf = np.zeros((args.num_steps, args.num_envs), dtype=bool)
+    rollout_shape = (args.num_steps, num_seeds, num_envs)
+    obs_buf = np.zeros((*rollout_shape, obs_dim), dtype=np.float32)
+    actions_buf = np.zeros((*rollout_shape, act_dim), dtype=np.float32)
+    rewards_buf = np.zeros(rollout_shape)
+    dones_buf = np.zeros(rollout_shape, dtype=bool)
     # Steps whose value target bootstraps from the value of the episode's last observation.
-    bootstrap_buf = np.zeros((args.num_steps, args.num_envs), dtype=bool)
-    final_obs_buf = np.zeros((args.num_steps, args.num_envs, obs_dim), dtype=np.float32)
+    bootstrap_buf = np.zeros(rollout_shape, dtype=bool)
+    final_obs_buf = np.zeros((*rollout_shape, obs_dim), dtype=np.float32)
     # s' of each step, unnormalised, for the bonus: at an episode's end its last observation, not the reset one.
-    next_raw_obs_buf = np.zeros((args.num_steps, args.num_envs, obs_dim))
+    next_raw_obs_buf = np.zeros((*rollout_shape, obs_dim))
 
     global_step, first_iteration = 0, 1
-    if checkpoint:  # everything but the envs, which start fresh episodes (the open ones are dropped)
+    if checkpoints:  # everything but the envs, which start fresh episodes (the open ones are dropped)
         try:
-            agent.load_state_dict(checkpoint["agent"])
-            optimizer.load_state_dict(checkpoint["optimizer"])
-            obs_rms.load_state_dict(checkpoint["obs_rms"])
-            reward_scaler.return_rms.load_state_dict(checkpoint["reward_rms"])
-            torch.set_rng_state(checkpoint["torch_rng"])
-            rng.bit_generator.state = checkpoint["numpy_rng"]
-            rnd_predictor.load_state_dict(checkpoint["rnd_predictor"])
-            rnd_target.load_state_dict(checkpoint["rnd_target"])
-            rnd_optimizer.load_state_dict(checkpoint["rnd_optimizer"])
-            rnd_obs_rms.load_state_dict(checkpoint["rnd_obs_rms"])
-            bonus_scaler.return_rms.load_state_dict(checkpoint["bonus_rms"])
+            agent.load_state_dict(stacked_rows([checkpoint["agent"] for checkpoint in checkpoints]))
+            for seed_param, checkpoint in zip(seed_params, checkpoints):
+                optimizer.state[seed_param] = {key: value.clone() for key, value in checkpoint["optimizer"].items()}
+            obs_rms.load_state_dicts([checkpoint["obs_rms"] for checkpoint in checkpoints])
+            reward_scaler.return_rms.load_state_dicts([checkpoint["reward_rms"] for checkpoint in checkpoints])
+            rnd_predictor.load_state_dict(stacked_rows([checkpoint["rnd_predictor"] for checkpoint in checkpoints]))
+            rnd_target.load_state_dict(stacked_rows([checkpoint["rnd_target"] for checkpoint in checkpoints]))
+            for rnd_param, checkpoint in zip(rnd_params, checkpoints):
+                rnd_optimizer.state[rnd_param] = {key: value.clone() for key, value in checkpoint["rnd_optimizer"].items()}
+            rnd_obs_rms.load_state_dicts([checkpoint["rnd_obs_rms"] for checkpoint in checkpoints])
+            bonus_scaler.return_rms.load_state_dicts([checkpoint["bonus_rms"] for checkpoint in checkpoints])
+            for generator, rng, checkpoint in zip(generators, rngs, checkpoints):
+                generator.set_state(checkpoint["torch_rng"])
+                rng.bit_generator.state = checkpoint["numpy_rng"]
         except (KeyError, RuntimeError, ValueError) as error:
             sys.exit(f"error: {args.resume}/checkpoint.pt does not fit this run ({type(error).__name__}); "
                      "nothing was changed")
-        global_step, first_iteration = checkpoint["global_step"], checkpoint["iteration"] + 1
-        print(f"resuming {run_dir} at step {global_step}", flush=True)
+        global_step, first_iteration = checkpoints[0]["global_step"], checkpoints[0]["iteration"] + 1
+        print(f"resuming {' '.join(run_dirs)} at step {global_step}", flush=True)
 
     # On resume, purge_step drops what the interrupted process logged after its checkpoint.
-    writer = SummaryWriter(run_dir, purge_step=global_step + 1 if checkpoint else None)
-    if not checkpoint:
-        writer.add_text("hyperparameters", "|param|value|\n|-|-|\n"
-                        + "\n".join(f"|{key}|{value}|" for key, value in vars(args).items()))
+    writers = [SummaryWriter(run_dir, purge_step=global_step + 1 if checkpoints else None) for run_dir in run_dirs]
+    if not checkpoints:
+        for writer, seed in zip(writers, seeds):
+            writer.add_text("hyperparameters", "|param|value|\n|-|-|\n"
+                            + "\n".join(f"|{key}|{value}|" for key, value in {**vars(args), "seed": seed}.items()))
 
     start_step, start_time = global_step, time.time()
     last_print = start_time
-    recent_returns = deque(maxlen=10)
-    raw_obs, _ = envs.reset(seed=args.seed + global_step)
+    recent_returns = [deque(maxlen=10) for _ in seeds]
+    raw_obs, _ = envs.reset(seed=[seed + global_step + env_idx for seed in seeds for env_idx in range(num_envs)])
+    raw_obs = raw_obs.reshape(num_seeds, num_envs, obs_dim)
     obs_rms.update(raw_obs)
     next_obs = normalize(raw_obs)
 
@@ -545,136 +672,166 @@ def main() -> None:
         bootstrap_buf[:] = False
 
         for step in range(args.num_steps):
-            global_step += args.num_envs
+            global_step += num_envs
             obs_buf[step] = next_obs
-            action = sample_action(actor, next_obs, rng)
+            action = sample_action(actor, next_obs, rngs)
             actions_buf[step] = action  # stored unclipped: the log-prob is of what the policy sampled
-            raw_obs, reward, terminations, truncations, infos = envs.step(np.clip(action, act_low, act_high))
-            rewards_buf[step] = reward
-            dones_buf[step] = terminations | truncations
+            raw_obs, reward, terminations, truncations, infos = envs.step(
+                np.clip(action, act_low, act_high).reshape(num_seeds * num_envs, act_dim))
+            rewards_buf[step] = reward.reshape(num_seeds, num_envs)
+            dones_buf[step] = (terminations | truncations).reshape(num_seeds, num_envs)
+            raw_obs = raw_obs.reshape(num_seeds, num_envs, obs_dim)
+            next_raw_obs_buf[step] = raw_obs
             obs_rms.update(raw_obs)
             next_obs = normalize(raw_obs)
-            next_raw_obs_buf[step] = raw_obs
 
             if dones_buf[step].any():
-                for env_idx in np.flatnonzero(dones_buf[step]):
-                    next_raw_obs_buf[step, env_idx] = infos["final_obs"][env_idx]
-                bootstrap_buf[step] = truncation_bootstraps(terminations, truncations, args.episodic)
-                for env_idx in np.flatnonzero(bootstrap_buf[step]):
-                    final_obs_buf[step, env_idx] = normalize(infos["final_obs"][env_idx])
+                for env_idx in np.flatnonzero(dones_buf[step]):  # (seed, env) in row-major order, as in envs
+                    next_raw_obs_buf[step].reshape(-1, obs_dim)[env_idx] = infos["final_obs"][env_idx]
+                bootstrap_buf[step] = truncation_bootstraps(terminations, truncations,
+                                                            args.episodic).reshape(num_seeds, num_envs)
+                if bootstrap_buf[step].any():
+                    final_obs = np.stack([obs if obs is not None else np.zeros(obs_dim) for obs in infos["final_obs"]])
+                    final_obs_buf[step] = normalize(final_obs.reshape(num_seeds, num_envs, obs_dim))
                 episode = infos["final_info"]["episode"]
                 for env_idx in np.flatnonzero(infos["final_info"]["_episode"]):
-                    recent_returns.append(float(episode["r"][env_idx]))
-                    writer.add_scalar("charts/episodic_return", episode["r"][env_idx], global_step)
-                    writer.add_scalar("charts/episodic_length", episode["l"][env_idx], global_step)
+                    seed_index = env_idx // num_envs
+                    recent_returns[seed_index].append(float(episode["r"][env_idx]))
+                    writers[seed_index].add_scalar("charts/episodic_return", episode["r"][env_idx], global_step)
+                    writers[seed_index].add_scalar("charts/episodic_length", episode["l"][env_idx], global_step)
 
         # The bonus of the whole rollout in one batch, from the predictor as it was while acting. The
         # input statistics first take in this rollout, so even the first rollout's input is whitened.
-        flat_next_raw_obs = next_raw_obs_buf.reshape(-1, obs_dim)
-        rnd_obs_rms.update(flat_next_raw_obs)
-        rnd_inputs = rnd_input(flat_next_raw_obs, rnd_obs_rms)
-        raw_bonus = rnd_bonus(rnd_predictor, rnd_target, rnd_inputs).numpy().reshape(args.num_steps, args.num_envs)
-        bonus = bonus_scaler(raw_bonus.astype(np.float64), dones_buf)
-        scaled_rewards = reward_scaler(rewards_buf, dones_buf) + args.rnd_coef * bonus  # Eq. (7), nu = 1
+        seed_next_raw_obs = seed_major(next_raw_obs_buf)
+        rnd_obs_rms.update(seed_next_raw_obs)
+        rnd_inputs = rnd_input(seed_next_raw_obs, rnd_obs_rms)
+        raw_bonus = rnd_bonus(rnd_predictor, rnd_target, rnd_inputs).numpy()
+        raw_bonus = raw_bonus.reshape(num_seeds, args.num_steps, num_envs).transpose(1, 0, 2)
+        bonus = bonus_scaler(raw_bonus.astype(np.float64))
+        scaled_rewards = reward_scaler(rewards_buf) + args.rnd_coef * bonus  # Eq. (7), nu = 1
 
-        # Values and log-probs of the whole rollout in one batch, from the networks that acted.
-        b_obs = torch.from_numpy(obs_buf.reshape(-1, obs_dim))
-        b_actions = torch.from_numpy(actions_buf.reshape(-1, act_dim))
+        # Values and log-probs of the whole rollout in one batch, from the networks that acted; each
+        # seed's batch is its (steps x envs) transitions in time order.
+        b_obs = torch.from_numpy(seed_major(obs_buf))
+        b_actions = torch.from_numpy(seed_major(actions_buf))
         with torch.no_grad():
             b_logprobs = agent.log_prob(b_obs, b_actions)
-            values = agent.get_value(b_obs).numpy().reshape(args.num_steps, args.num_envs).astype(np.float64)
+            values = agent.get_value(b_obs).numpy().reshape(num_seeds, args.num_steps, num_envs)
+            values = values.transpose(1, 0, 2).astype(np.float64)
             next_value = agent.get_value(torch.from_numpy(next_obs)).numpy().astype(np.float64)
             if bootstrap_buf.any():
-                final_values = agent.get_value(torch.from_numpy(final_obs_buf[bootstrap_buf])).numpy()
-                scaled_rewards[bootstrap_buf] += args.gamma * final_values
+                final_values = agent.get_value(torch.from_numpy(seed_major(final_obs_buf))).numpy()
+                final_values = final_values.reshape(num_seeds, args.num_steps, num_envs).transpose(1, 0, 2)
+                scaled_rewards[bootstrap_buf] += args.gamma * final_values[bootstrap_buf]
 
         advantages = compute_advantages(scaled_rewards, values, next_value, dones_buf, args.gamma, args.gae_lambda)
         check_finite("advantages", advantages, global_step)
         returns = advantages + values
 
-        b_advantages = torch.from_numpy(advantages.reshape(-1).astype(np.float32))
-        b_returns = torch.from_numpy(returns.reshape(-1).astype(np.float32))
-        b_values = torch.from_numpy(values.reshape(-1).astype(np.float32))
+        b_advantages = torch.from_numpy(seed_major(advantages).astype(np.float32))
+        b_returns = torch.from_numpy(seed_major(returns).astype(np.float32))
+        b_values = torch.from_numpy(seed_major(values).astype(np.float32))
 
-        # Optimise the clipped surrogate (PPO paper Eq. 7) and the clipped value loss.
-        ratios = []  # detached, for the clip fraction, computed once after the update
+        # Optimise the clipped surrogate (PPO paper's Eq. 7) and the clipped value loss; each seed's loss
+        # is its own mean over its own minibatch, and their sum gives each seed its own gradient.
+        each_seed = torch.arange(num_seeds).unsqueeze(1)  # indexes (S, batch) with perm
+        updating = torch.ones(num_seeds, dtype=torch.bool)  # False once a seed's target-KL stop is hit
+        clipped_fraction, minibatches_done = torch.zeros(num_seeds), torch.zeros(num_seeds)
+        logged = {}  # each seed's figures of its last minibatch, as CleanRL logs them
         for _ in range(args.update_epochs):
             # Shuffle once per epoch; the minibatches are then contiguous slices (views, no copies).
-            perm = torch.randperm(batch_size)
-            e_obs, e_actions, e_logprobs = b_obs[perm], b_actions[perm], b_logprobs[perm]
-            e_advantages, e_returns, e_values = b_advantages[perm], b_returns[perm], b_values[perm]
+            perm = torch.stack([torch.randperm(batch_size, generator=generator) for generator in generators])
+            e_obs, e_actions, e_logprobs = b_obs[each_seed, perm], b_actions[each_seed, perm], b_logprobs[each_seed, perm]
+            e_advantages, e_returns, e_values = (b_advantages[each_seed, perm], b_returns[each_seed, perm],
+                                                 b_values[each_seed, perm])
             for start in range(0, batch_size, minibatch_size):
                 mb = slice(start, start + minibatch_size)
-                logratio = agent.log_prob(e_obs[mb], e_actions[mb]) - e_logprobs[mb]
+                logratio = agent.log_prob(e_obs[:, mb], e_actions[:, mb]) - e_logprobs[:, mb]
                 ratio = logratio.exp()
-                ratios.append(ratio.detach())
 
-                mb_advantages = e_advantages[mb]
+                mb_advantages = e_advantages[:, mb]
                 if args.norm_adv:
-                    mb_advantages = (mb_advantages - mb_advantages.mean()) / (mb_advantages.std() + 1e-8)
+                    mb_advantages = ((mb_advantages - mb_advantages.mean(1, keepdim=True))
+                                     / (mb_advantages.std(1, keepdim=True) + 1e-8))
                 pg_loss = torch.max(-mb_advantages * ratio,
-                                    -mb_advantages * torch.clamp(ratio, 1 - args.clip_coef, 1 + args.clip_coef)).mean()
+                                    -mb_advantages * torch.clamp(ratio, 1 - args.clip_coef, 1 + args.clip_coef)).mean(1)
 
-                new_value = agent.get_value(e_obs[mb])
+                new_value = agent.get_value(e_obs[:, mb])
                 if args.clip_vloss:
-                    v_clipped = e_values[mb] + torch.clamp(new_value - e_values[mb], -args.clip_coef, args.clip_coef)
-                    v_loss = 0.5 * torch.max((new_value - e_returns[mb]).pow(2), (v_clipped - e_returns[mb]).pow(2)).mean()
+                    v_clipped = e_values[:, mb] + torch.clamp(new_value - e_values[:, mb], -args.clip_coef, args.clip_coef)
+                    v_loss = 0.5 * torch.max((new_value - e_returns[:, mb]).pow(2),
+                                             (v_clipped - e_returns[:, mb]).pow(2)).mean(1)
                 else:
-                    v_loss = 0.5 * (new_value - e_returns[mb]).pow(2).mean()
+                    v_loss = 0.5 * (new_value - e_returns[:, mb]).pow(2).mean(1)
 
                 entropy = agent.entropy()
                 loss = pg_loss - args.ent_coef * entropy + args.vf_coef * v_loss
-                optimizer.zero_grad(set_to_none=False)
-                loss.backward()
-                nn.utils.clip_grad_norm_(flat_params, args.max_grad_norm)
+                flat_grad.zero_()
+                loss.sum().backward()
+                clip_grad_norms(flat_grad, args.max_grad_norm)
+                for seed_param, seed_updating in zip(seed_params, updating.tolist()):
+                    seed_param.grad = seed_param.grad if seed_updating else None  # Adam skips a stopped seed
                 optimizer.step()
+                for seed_param, grad_row in zip(seed_params, flat_grad):
+                    seed_param.grad = grad_row
 
-            with torch.no_grad():  # of the epoch's last minibatch, as CleanRL logs it
-                approx_kl = ((ratio - 1) - logratio).mean()  # http://joschu.net/blog/kl-approx.html
-            if args.target_kl is not None and approx_kl > args.target_kl:
-                break
-        clipfrac = ((torch.cat(ratios) - 1.0).abs() > args.clip_coef).float().mean()
-        check_finite("loss", [pg_loss.item(), v_loss.item()], global_step)
-        check_finite("parameters", flat_params.detach().numpy(), global_step)
+                with torch.no_grad():
+                    clipped_fraction += ((ratio - 1.0).abs() > args.clip_coef).float().mean(1) * updating
+                    minibatches_done += updating
+                    approx_kl = ((ratio - 1) - logratio).mean(1)  # http://joschu.net/blog/kl-approx.html
+                    for name, value in (("policy_loss", pg_loss), ("value_loss", v_loss), ("entropy", entropy),
+                                        ("approx_kl", approx_kl)):
+                        logged[name] = torch.where(updating, value.detach(), logged.get(name, value.detach()))
+
+            if args.target_kl is not None:  # of the epoch's last minibatch, as CleanRL checks it
+                updating &= logged["approx_kl"] <= args.target_kl
+                if not updating.any():
+                    break
+        clipfrac = clipped_fraction / minibatches_done
+
+        check_finite("loss", [logged["policy_loss"].numpy(), logged["value_loss"].numpy()], global_step)
+        check_finite("parameters", [p.detach().numpy() for p in seed_params], global_step)
         rnd_loss = train_predictor(rnd_predictor, rnd_target, rnd_optimizer, rnd_inputs, args.update_epochs,
-                                   args.rnd_num_minibatches, args.update_proportion)
+                                   args.rnd_num_minibatches, args.update_proportion, generators)
         check_finite("RND loss", rnd_loss, global_step)
 
-        var_returns = np.var(returns)
-        explained_var = np.nan if var_returns == 0 else 1 - np.var(returns - values) / var_returns
-
         sps = int((global_step - start_step) / (time.time() - start_time))
-        writer.add_scalar("charts/learning_rate", optimizer.param_groups[0]["lr"], global_step)
-        writer.add_scalar("losses/value_loss", v_loss.item(), global_step)
-        writer.add_scalar("losses/policy_loss", pg_loss.item(), global_step)
-        writer.add_scalar("losses/entropy", entropy.item(), global_step)
-        writer.add_scalar("losses/approx_kl", approx_kl.item(), global_step)
-        writer.add_scalar("losses/clipfrac", clipfrac.item(), global_step)
-        writer.add_scalar("losses/explained_variance", explained_var, global_step)
-        writer.add_scalar("charts/SPS", sps, global_step)
-        writer.add_scalar("charts/intrinsic_reward_raw", raw_bonus.mean(), global_step)
-        writer.add_scalar("charts/intrinsic_reward", bonus.mean(), global_step)
-        writer.add_scalar("losses/rnd_loss", rnd_loss, global_step)
-        writer.flush()  # an interrupted run keeps every finished iteration's curve
+        for seed_index, writer in enumerate(writers):
+            var_returns = np.var(returns[:, seed_index])
+            explained_var = (np.nan if var_returns == 0 else
+                             1 - np.var(returns[:, seed_index] - values[:, seed_index]) / var_returns)
+            writer.add_scalar("charts/learning_rate", optimizer.param_groups[0]["lr"], global_step)
+            for name in ("value_loss", "policy_loss", "entropy", "approx_kl"):
+                writer.add_scalar(f"losses/{name}", logged[name][seed_index].item(), global_step)
+            writer.add_scalar("losses/clipfrac", clipfrac[seed_index].item(), global_step)
+            writer.add_scalar("losses/explained_variance", explained_var, global_step)
+            writer.add_scalar("charts/SPS", sps, global_step)
+            writer.add_scalar("charts/intrinsic_reward_raw", raw_bonus[:, seed_index].mean(), global_step)
+            writer.add_scalar("charts/intrinsic_reward", bonus[:, seed_index].mean(), global_step)
+            writer.add_scalar("losses/rnd_loss", rnd_loss[seed_index], global_step)
+            writer.flush()  # an interrupted run keeps every finished iteration's curve
         if iteration % args.save_every == 0 or iteration == num_iterations:
-            save_checkpoint(run_dir, {
-                "script": "ppo_rnd", "args": vars(args), "iteration": iteration, "global_step": global_step,
-                "agent": agent.state_dict(), "optimizer": optimizer.state_dict(), "obs_rms": obs_rms.state_dict(),
-                "reward_rms": reward_scaler.return_rms.state_dict(), "torch_rng": torch.get_rng_state(),
-                "numpy_rng": rng.bit_generator.state,
-                "rnd_predictor": rnd_predictor.state_dict(), "rnd_target": rnd_target.state_dict(),
-                "rnd_optimizer": rnd_optimizer.state_dict(), "rnd_obs_rms": rnd_obs_rms.state_dict(),
-                "bonus_rms": bonus_scaler.return_rms.state_dict()})
+            save_checkpoints(run_dirs, [{
+                "script": "ppo_rnd", "args": vars(args), "run_names": [os.path.basename(d) for d in run_dirs],
+                "seed": seeds[k], "iteration": iteration, "global_step": global_step,
+                "agent": seed_rows(agent.state_dict(), k),
+                "optimizer": optimizer.state[seed_params[k]], "obs_rms": obs_rms.state_dict(k),
+                "reward_rms": reward_scaler.return_rms.state_dict(k), "torch_rng": generators[k].get_state(),
+                "numpy_rng": rngs[k].bit_generator.state,
+                "rnd_predictor": seed_rows(rnd_predictor.state_dict(), k), "rnd_target": seed_rows(rnd_target.state_dict(), k),
+                "rnd_optimizer": rnd_optimizer.state[rnd_params[k]], "rnd_obs_rms": rnd_obs_rms.state_dict(k),
+                "bonus_rms": bonus_scaler.return_rms.state_dict(k)} for k in range(num_seeds)])
 
         if time.time() - last_print >= 10 or iteration in (1, num_iterations):
             last_print = time.time()
-            mean_return = f"{np.mean(recent_returns):9.1f}" if recent_returns else "      n/a"
+            mean_return = " ".join(f"{np.mean(r):9.1f}" if r else "      n/a" for r in recent_returns)
             eta = (args.total_timesteps - global_step) / max(sps, 1)
             print(f"step {global_step:>9}/{args.total_timesteps}  return(last 10) {mean_return}  "
                   f"SPS {sps:5d}  ETA {eta / 60:6.1f} min", flush=True)
 
     envs.close()
-    writer.close()
+    for writer in writers:
+        writer.close()
 
 
 if __name__ == "__main__":
