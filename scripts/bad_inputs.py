@@ -35,6 +35,8 @@ BAD_INPUTS = [
     ("ppo", ["--torch-threads", "0"], "--torch-threads must be > 0, got 0"),
     ("ppo", ["--save-every", "0"], "--save-every must be > 0, got 0"),
     ("ppo", ["--seed", "-1"], "--seed must be >= 0, got -1"),
+    ("ppo", ["--num-seeds", "0"], "--num-seeds must be > 0, got 0"),
+    ("ppo", ["--track", "--num-seeds", "2"], "--track logs one W&B run per process; it needs --num-seeds 1, got 2"),
     ("ppo", ["--exp-name", "a/b"], "--exp-name 'a/b' must be a non-empty name without '/'"),
     ("ppo", ["--resume", "runs/nowhere"], "no checkpoint at runs/nowhere/checkpoint.pt"),
     ("ppo", ["--num-steps", "many"], "--num-steps"),

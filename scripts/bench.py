@@ -1,12 +1,15 @@
-"""Benchmark: the raw environment step rate and each agent script's SPS and peak memory, in one run.
+"""Benchmark: the raw environment step rate and each agent script's SPS and peak memory, in one run,
+for 1 seed and for several seeds side by side in one process (--num-seeds).
 
-    python scripts/bench.py                      # Hopper-v5, 40,960 steps per script
-    python scripts/bench.py --steps 102400 --env Walker2d-v5
+    python scripts/bench.py                      # Hopper-v5, 40,960 steps per seed, --num-seeds 1 2 5 10
+    python scripts/bench.py --steps 102400 --env Walker2d-v5 --num-seeds 1 5
 
-Each script runs as a user would run it (its default hyper-parameters, one torch thread), one at a
-time, so the figures are comparable with each other and with the raw rate measured in the same run.
-SPS is the script's own final `charts/SPS` figure (steps / seconds since its loop started); peak RSS
-is the child process's maximum resident set size. A benchmark, not a test: it asserts nothing.
+Each script runs as a user would run it (its default hyper-parameters, one torch thread), one process
+at a time, so the figures are comparable with each other and with the raw rate measured in the same
+run. SPS is the script's own final `charts/SPS` figure (each seed's steps / seconds since its loop
+started); with S seeds a process makes S x SPS seed-steps per second, and the table gives that and its
+ratio to the 1-seed process of the same script. Peak RSS is the child process's maximum resident set
+size, also as a ratio to S x the 1-seed process's. A benchmark, not a test: it asserts nothing.
 """
 
 import argparse
@@ -39,10 +42,11 @@ def raw_step_rate(env_id: str, steps: int) -> float:
     return steps / (time.perf_counter() - start)
 
 
-def run_agent(script: str, env_id: str, steps: int, runs_dir: str) -> tuple[int, float]:
-    """Run one agent script; return its final SPS and its peak RSS in MB."""
+def run_agent(script: str, env_id: str, steps: int, num_seeds: int, runs_dir: str) -> tuple[int, float]:
+    """Run one agent script; return its final SPS (per seed) and its peak RSS in MB."""
     process = subprocess.Popen([sys.executable, str(REPO / script), "--env", env_id, "--total-timesteps",
-                                str(steps), "--runs-dir", runs_dir], cwd=REPO, stdout=subprocess.PIPE,
+                                str(steps), "--num-seeds", str(num_seeds), "--runs-dir", runs_dir], cwd=REPO,
+                               stdout=subprocess.PIPE,
                                stderr=subprocess.STDOUT, text=True)
     output = process.stdout.read()
     _, status, usage = os.wait4(process.pid, 0)
@@ -56,6 +60,8 @@ def main() -> None:
     parser.add_argument("--env", default="Hopper-v5")
     parser.add_argument("--steps", type=int, default=40_960, help="environment steps per agent script")
     parser.add_argument("--agents", nargs="+", default=[a for a in AGENTS if (REPO / a).exists()])
+    parser.add_argument("--num-seeds", nargs="+", type=int, default=[1, 2, 5, 10],
+                        help="seeds per process to measure (1 is always measured first, as the reference)")
     args = parser.parse_args()
     if args.env not in gym.registry:
         parser.error(f"unknown --env {args.env!r}")
@@ -63,15 +69,24 @@ def main() -> None:
         parser.error(f"--steps must be at least one rollout (2048), got {args.steps}")
     if unknown := [a for a in args.agents if not (REPO / a).exists()]:
         parser.error(f"no such agent script: {' '.join(unknown)} (choose from {' '.join(AGENTS)})")
+    if bad := [n for n in args.num_seeds if n < 1]:
+        parser.error(f"--num-seeds must be positive, got {bad[0]}")
+    seed_counts = [1] + sorted(set(args.num_seeds) - {1})
 
     raw = raw_step_rate(args.env, args.steps)
-    print(f"{args.env}, {args.steps} steps per script, {os.cpu_count()} CPUs")
-    print("| what | SPS | ratio to raw env | peak RSS (MB) |\n|---|---|---|---|")
-    print(f"| raw env step, random actions | {raw:.0f} | 1.00 | |")
+    print(f"{args.env}, {args.steps} steps per seed, {os.cpu_count()} CPUs")
+    print("| what | seeds | seed-steps/s | ratio to raw env | x the 1-seed process | peak RSS (MB) | RSS / (seeds x 1-seed RSS) |")
+    print("|---|---|---|---|---|---|---|")
+    print(f"| raw env step, random actions | | {raw:.0f} | 1.00 | | | |")
     with tempfile.TemporaryDirectory() as runs_dir:
         for script in args.agents:
-            sps, rss = run_agent(script, args.env, args.steps, runs_dir)
-            print(f"| {script} | {sps} | {sps / raw:.2f} | {rss:.0f} |", flush=True)
+            for num_seeds in seed_counts:
+                sps, rss = run_agent(script, args.env, args.steps, num_seeds, runs_dir)
+                if num_seeds == 1:
+                    single_rate, single_rss = sps, rss
+                rate = sps * num_seeds
+                print(f"| {script} | {num_seeds} | {rate} | {rate / raw:.2f} | {rate / single_rate:.2f} | {rss:.0f} | "
+                      f"{rss / (num_seeds * single_rss):.2f} |", flush=True)
 
 
 if __name__ == "__main__":

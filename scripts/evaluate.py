@@ -42,13 +42,14 @@ def load(path: Path):
     env_id = checkpoint["args"]["env"]
     probe = gym.make(env_id)
     probe.close()
-    agent = module.Agent(probe.observation_space.shape[0], probe.action_space.shape[0])
+    # A checkpoint holds one seed (a 1-seed run's, or one seed's of a --num-seeds run): a seed axis of 1.
+    agent = module.Agent(probe.observation_space.shape[0], probe.action_space.shape[0], [torch.Generator()])
     try:
         agent.load_state_dict(checkpoint["agent"])
     except RuntimeError as error:
         sys.exit(f"error: {path} does not fit {env_id} ({type(error).__name__})")
-    obs_rms = module.RunningMeanStd(probe.observation_space.shape[0])
-    obs_rms.load_state_dict(checkpoint["obs_rms"])
+    obs_rms = module.RunningMeanStd(1, probe.observation_space.shape)
+    obs_rms.load_state_dicts([checkpoint["obs_rms"]])
     return checkpoint, agent, obs_rms
 
 
@@ -60,7 +61,7 @@ def run_episodes(env: gym.Env, agent, obs_rms, episodes: int, seed: int) -> list
         total, done = 0.0, False
         while not done:
             with torch.no_grad():
-                mean = agent.actor_mean(torch.from_numpy(obs_rms.normalize(obs[None], clip=10.0)))[0].numpy()
+                mean = agent.actor_mean(torch.from_numpy(obs_rms.normalize(obs[None, None], clip=10.0)))[0, 0].numpy()
             obs, reward, terminated, truncated, _ = env.step(np.clip(mean, env.action_space.low, env.action_space.high))
             total += float(reward)
             done = terminated or truncated

@@ -15,15 +15,18 @@ and `TransformObservation` gets the observation space that 1.x requires. On the 
 true dense sum, as in ours). torch runs on one thread in both (the default of 2 stalls on 2 cores).
 
 Our variants are `ppo.py` with one change each, patched in at import (the agent script stays as it
-is); each is named by its CleanRL counterpart:
+is):
 - `ppo`: the script as it is;
+- `ppo_cut_sum`: the reward scaler's discounted sum restarts after each episode's end, as ppo.py did
+  before this study (CleanRL's runs on; on the episodic task only);
 - `ppo_clip10`: the scaled reward clipped to [-10, 10], as CleanRL's TransformReward does;
 - `ppo_per_step_stats`: the reward statistics take in each step before its reward is divided, as
   CleanRL's NormalizeReward does, instead of a rollout at a time;
 - `ppo_torch_sampling`: actions drawn with torch (its global RNG) instead of numpy.
 
-Each (variant, env, seed) is one subprocess in OUT/{variant}/{env}/seed{S}/ with its console log; a run
-that exits 0 leaves a `done` file there and a restarted call skips it. `table` reads every finished
+Each CleanRL (env, seed) is one subprocess in OUT/cleanrl_ppo/{env}/seed{S}/; each of our (variant, env)
+is one subprocess that trains all the seeds side by side (--num-seeds), in OUT/{variant}/{env}/seeds{A-B}/.
+Each has its console log; a run that exits 0 leaves a `done` file there and a restarted call skips it. `table` reads every finished
 run's `charts/episodic_return`, takes each seed's final return (the mean over the episodes that end in
 its last 10% of steps, as scripts/plot.py does), and tabulates per (task, variant) the seeds, mean ±
 std (ddof 1) and per-seed finals, and each variant against CleanRL: the difference of means with
@@ -42,7 +45,7 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
-VARIANTS = ("ppo", "ppo_clip10", "ppo_per_step_stats", "ppo_torch_sampling")
+VARIANTS = ("ppo", "ppo_cut_sum", "ppo_clip10", "ppo_per_step_stats", "ppo_torch_sampling")
 CLEANRL = "cleanrl_ppo"
 
 
@@ -51,24 +54,37 @@ def patch_ppo(variant: str):
     import ppo
     import torch
 
-    if variant == "ppo_clip10":
-        scale = ppo.ReturnScaler.__call__
-        ppo.ReturnScaler.__call__ = lambda self, rewards, dones: np.clip(scale(self, rewards, dones), -10, 10)
+    scale = ppo.ReturnScaler.__call__
+    if variant == "ppo_cut_sum":
+        def cut_at_episode_ends(self, rewards):
+            # ppo.py before the parity study: the discounted sum restarts after each episode's end. On the
+            # episodic task a reward comes only at an episode's last step, so "after a non-zero reward" is
+            # "after an episode's end" there.
+            sums = np.zeros_like(rewards)
+            for step in range(len(rewards)):
+                self.discounted_sum = self.discounted_sum * self.gamma + rewards[step]
+                sums[step] = self.discounted_sum
+                self.discounted_sum[rewards[step] != 0] = 0.0
+            self.return_rms.update(sums.transpose(1, 0, 2).reshape(sums.shape[1], -1))
+            return rewards / np.sqrt(self.return_rms.var + 1e-8)[:, None]
+        ppo.ReturnScaler.__call__ = cut_at_episode_ends
+    elif variant == "ppo_clip10":
+        ppo.ReturnScaler.__call__ = lambda self, rewards: np.clip(scale(self, rewards), -10, 10)
     elif variant == "ppo_per_step_stats":
-        def per_step(self, rewards, dones):
+        def per_step(self, rewards):
             scaled = np.zeros_like(rewards)
             for step in range(len(rewards)):
-                self.discounted_return = self.discounted_return * self.gamma + rewards[step]
-                self.return_rms.update(self.discounted_return[None])
-                scaled[step] = rewards[step] / np.sqrt(self.return_rms.var + 1e-8)
-                self.discounted_return[dones[step]] = 0.0
+                self.discounted_sum = self.discounted_sum * self.gamma + rewards[step]
+                self.return_rms.update(self.discounted_sum)
+                scaled[step] = rewards[step] / np.sqrt(self.return_rms.var + 1e-8)[:, None]
             return scaled
         ppo.ReturnScaler.__call__ = per_step
     elif variant == "ppo_torch_sampling":
-        def torch_sample(actor, obs, rng):
+        def torch_sample(actor, obs, rngs):
             w1, b1, w2, b2, w3, b3, logstd = map(torch.from_numpy, actor)
-            mean = torch.tanh(torch.tanh(torch.from_numpy(obs) @ w1.T + b1) @ w2.T + b2) @ w3.T + b3
-            return torch.normal(mean, torch.exp(logstd).expand_as(mean)).numpy()
+            hidden = torch.tanh(torch.tanh(torch.from_numpy(obs) @ w1.mT + b1[:, None]) @ w2.mT + b2[:, None])
+            mean = hidden @ w3.mT + b3[:, None]
+            return torch.normal(mean, torch.exp(logstd)[:, None].expand_as(mean)).numpy()
         ppo.sample_action = torch_sample
     elif variant != "ppo":
         sys.exit(f"error: unknown variant {variant!r}; choose from {', '.join(VARIANTS)}")
@@ -108,24 +124,22 @@ def run_cleanrl(script: str, episodic: bool, argv: list[str]) -> None:
 
 
 def job_commands(args) -> list[tuple[Path, list[str]]]:
-    """(job directory, command) for every run the call asks for: per task, seed by seed CleanRL's run
-    and the first variant's, then the other variants', so a cut-short call has whole comparisons first."""
+    """(job directory, command) for every run the call asks for: per task CleanRL's seeds, one process
+    each, then each of our variants with all the seeds in one process (--num-seeds: consecutive seeds)."""
     suffix = "_dense" if args.dense else ""
-    order = [(CLEANRL, seed) for seed in args.seeds] if args.cleanrl else []
-    order = sorted(order + [(args.variants[0], seed) for seed in args.seeds], key=lambda job: job[1])
-    order += [(variant, seed) for variant in args.variants[1:] for seed in args.seeds]
     jobs = []
     for env in args.envs:
-        for agent, seed in order:
-            job_dir = args.out / (agent + suffix) / env / f"seed{seed}"
-            flags = ["--seed", str(seed), "--total-timesteps", str(args.total_timesteps), "--exp-name", agent + suffix]
-            if agent == CLEANRL:
-                command = [sys.executable, __file__, "_cleanrl", str(args.cleanrl.resolve()),
-                           *([] if args.dense else ["--episodic"]), "--", "--env-id", env, "--no-cuda", *flags]
-            else:
-                command = [sys.executable, __file__, "_ours", agent, "--", "--env", env, "--runs-dir",
-                           str(job_dir / "runs"), *(["--no-episodic"] if args.dense else []), *flags]
-            jobs.append((job_dir, command))
+        for seed in args.seeds if args.cleanrl else []:
+            jobs.append((args.out / (CLEANRL + suffix) / env / f"seed{seed}",
+                         [sys.executable, __file__, "_cleanrl", str(args.cleanrl.resolve()),
+                          *([] if args.dense else ["--episodic"]), "--", "--env-id", env, "--no-cuda", "--seed",
+                          str(seed), "--total-timesteps", str(args.total_timesteps), "--exp-name", CLEANRL + suffix]))
+        for variant in args.variants:
+            job_dir = args.out / (variant + suffix) / env / f"seeds{args.seeds[0]}-{args.seeds[-1]}"
+            jobs.append((job_dir, [sys.executable, __file__, "_ours", variant, "--", "--env", env, "--runs-dir",
+                                   str(job_dir / "runs"), *(["--no-episodic"] if args.dense else []), "--seed",
+                                   str(args.seeds[0]), "--num-seeds", str(len(args.seeds)), "--total-timesteps",
+                                   str(args.total_timesteps), "--exp-name", variant + suffix]))
     return jobs
 
 
@@ -221,6 +235,8 @@ def main() -> None:
         parser.error(f"--cleanrl must name CleanRL's ppo_continuous_action.py (got {args.cleanrl}), or give --no-cleanrl")
     if args.workers < 1:
         parser.error(f"--workers must be at least 1, got {args.workers}")
+    if args.seeds != list(range(args.seeds[0], args.seeds[0] + len(args.seeds))):
+        parser.error(f"--seeds must be consecutive (our runs train them side by side), got {args.seeds}")
     jobs = job_commands(args)
     with ThreadPoolExecutor(args.workers) as pool:
         for line in pool.map(lambda job: run_job(*job), jobs):

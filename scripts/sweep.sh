@@ -5,10 +5,14 @@
 #       --workers 2 --out sweeps/main -- --total-timesteps 300000
 #   scripts/sweep.sh ... --dry-run            # list the commands, run nothing
 #   scripts/sweep.sh ... --slurm [--submit]   # write (and submit) one job array, a task per run
+#   scripts/sweep.sh ... --seeds "1 2 3 4 5" --seeds-per-process 5   # one process per (agent, env)
 #
-# Everything after `--` goes to every run. Each run logs its console to OUT/logs/KEY.log and its
-# TensorBoard events to OUT/runs/KEY/; a run that exits 0 leaves OUT/logs/KEY.done, so a restarted sweep
-# skips it. An unfinished run's partial events are moved to OUT/incomplete/ (kept, not plotted) before it
+# Everything after `--` goes to every run. With --seeds-per-process N, consecutive seeds that are not
+# done yet go N at a time into one process (`--seed FIRST --num-seeds COUNT`), which trains them side
+# by side; a run's KEY is then agent__env__FIRST-LAST. Each run logs its console to OUT/logs/KEY.log and
+# its TensorBoard events (one run directory per seed) to OUT/runs/KEY/; a run that exits 0 leaves
+# OUT/logs/agent__env__SEED.done for each of its seeds, so a restarted sweep skips those seeds, however
+# they are packed. An unfinished run's partial events are moved to OUT/incomplete/ (kept, not plotted) before it
 # starts again. A failing run does not stop the others: the sweep reports it at the end and exits 1.
 # The SLURM array's task i runs line i of OUT/commands.tsv through `sweep.sh --out OUT --task i`, the
 # same code path the local back end takes.
@@ -37,7 +41,7 @@ REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 PYTHON="${PYTHON:-python}"
 die() { echo "sweep.sh: error: $*" >&2; exit 2; }
 
-agents="" envs="" seeds="" workers=1 out="" dry_run=0 slurm=0 submit=0 slurm_opts="" task=""
+agents="" envs="" seeds="" workers=1 per_process=1 out="" dry_run=0 slurm=0 submit=0 slurm_opts="" task=""
 extra=()
 while (($#)); do
     case "$1" in
@@ -45,6 +49,7 @@ while (($#)); do
         --envs) envs="${2-}"; shift 2 ;;
         --seeds) seeds="${2-}"; shift 2 ;;
         --workers) workers="${2-}"; shift 2 ;;
+        --seeds-per-process) per_process="${2-}"; shift 2 ;;
         --out) out="${2-}"; shift 2 ;;
         --dry-run) dry_run=1; shift ;;
         --slurm) slurm=1; shift ;;
@@ -59,16 +64,24 @@ done
 out="$(mkdir -p "$out" && cd "$out" && pwd)"
 commands="$out/commands.tsv"
 
-# One run: skip it if done, else set aside its partial events, run it, and mark it done or failed.
+# The per-seed done markers of a run KEY (agent__env__SEED or agent__env__FIRST-LAST).
+seed_markers() {
+    local key="$1" prefix="${1%__*}" range="${1##*__}" seed
+    for ((seed = ${range%-*}; seed <= ${range#*-}; seed++)); do echo "$out/logs/${prefix}__$seed.done"; done
+}
+
+# One run: skip it if all its seeds are done, else set aside its partial events, run it, and mark it
+# done (each of its seeds) or failed.
 run_one() {
-    local key="$1" cmd="$2"
-    if [[ -e "$out/logs/$key.done" ]]; then echo "skip  $key (done)"; return 0; fi
+    local key="$1" cmd="$2" marker pending=0
+    for marker in $(seed_markers "$key"); do [[ -e "$marker" ]] || pending=1; done
+    if ((!pending)); then echo "skip  $key (done)"; return 0; fi
     mkdir -p "$out/logs" "$out/incomplete"
     if [[ -d "$out/runs/$key" ]]; then mv "$out/runs/$key" "$out/incomplete/$key.$(date +%s)"; fi
     rm -f "$out/logs/$key.failed"
     echo "start $key"
     if (cd "$REPO" && OMP_NUM_THREADS=1 eval "$PYTHON $cmd") > "$out/logs/$key.log" 2>&1; then
-        touch "$out/logs/$key.done"; echo "done  $key"
+        for marker in $(seed_markers "$key"); do touch "$marker"; done; echo "done  $key"
     else
         touch "$out/logs/$key.failed"; echo "FAIL  $key (see $out/logs/$key.log)"; return 1
     fi
@@ -84,19 +97,33 @@ fi
 
 [[ -n "$agents" && -n "$envs" && -n "$seeds" ]] || die "--agents, --envs and --seeds are required"
 [[ "$workers" =~ ^[1-9][0-9]*$ ]] || die "--workers must be a positive integer, got '$workers'"
+[[ "$per_process" =~ ^[1-9][0-9]*$ ]] || die "--seeds-per-process must be a positive integer, got '$per_process'"
 for agent in $agents; do
     [[ -n "${AGENT[$agent]+x}" ]] || die "unknown agent '$agent' (choose from: ${AGENT_NAMES[*]})"
 done
 for seed in $seeds; do [[ "$seed" =~ ^[0-9]+$ ]] || die "seeds must be integers, got '$seed'"; done
 
+# One line per run: the seeds not done yet, consecutive ones packed up to $per_process a process.
+add_run() {  # agent env first count
+    local key="$1__$2__$3" num_seeds=""
+    ((${4} > 1)) && key="$1__$2__$3-$(($3 + $4 - 1))" num_seeds=" --num-seeds $4"
+    printf '%s\t%s --env %q --seed %s%s --exp-name %s --runs-dir %q%s\n' "$key" "${AGENT[$1]}" "$2" "$3" \
+        "$num_seeds" "$1" "$out/runs/$key" "$( ((${#extra[@]})) && printf ' %q' "${extra[@]}")" >> "$commands"
+}
 : > "$commands"
 for env in $envs; do
     for agent in $agents; do
-        for seed in $seeds; do
-            key="${agent}__${env}__${seed}"
-            printf '%s\t%s --env %q --seed %s --exp-name %s --runs-dir %q%s\n' "$key" "${AGENT[$agent]}" "$env" \
-                "$seed" "$agent" "$out/runs/$key" "$( ((${#extra[@]})) && printf ' %q' "${extra[@]}")" >> "$commands"
+        first="" count=0
+        for seed in $(printf '%s\n' $seeds | sort -n -u); do
+            if [[ -e "$out/logs/${agent}__${env}__$seed.done" ]]; then echo "skip  ${agent}__${env}__$seed (done)"; continue; fi
+            if [[ -n "$first" ]] && ((seed == first + count && count < per_process)); then
+                count=$((count + 1))
+            else
+                [[ -n "$first" ]] && add_run "$agent" "$env" "$first" "$count"
+                first=$seed count=1
+            fi
         done
+        [[ -n "$first" ]] && add_run "$agent" "$env" "$first" "$count"
     done
 done
 total=$(wc -l < "$commands")

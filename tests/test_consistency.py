@@ -28,5 +28,5 @@ def test_a_definition_in_several_scripts_is_the_same_in_each(name):
 
 def test_every_script_has_the_ppo_core():
     for name in ("RunningMeanStd", "ReturnScaler", "Agent", "flatten_parameters", "sample_action",
-                 "compute_advantages", "truncation_bootstraps", "save_checkpoint", "load_checkpoint"):
+                 "compute_advantages", "truncation_bootstraps", "save_checkpoints", "load_checkpoints"):
         assert all(name in defs for defs in DEFINITIONS.values()), name

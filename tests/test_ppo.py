@@ -16,13 +16,14 @@ PPO_TAGS = {"charts/episodic_return", "charts/episodic_length", "charts/learning
             "losses/explained_variance"}
 
 
-def test_running_mean_std_matches_numpy_on_a_stream():
-    stream = np.random.default_rng(0).normal(5.0, 3.0, size=(1000, 4))
-    rms = ppo.RunningMeanStd(4)
+def test_running_mean_std_matches_numpy_on_each_seeds_stream():
+    streams = np.random.default_rng(0).normal([[5.0], [-2.0]], [[3.0], [0.5]], size=(1000, 2, 4)).transpose(1, 0, 2)
+    rms = ppo.RunningMeanStd(2, (4,))
     for start in range(0, 1000, 7):  # uneven batches, one of them short
-        rms.update(stream[start:start + 7])
-    np.testing.assert_allclose(rms.mean, stream.mean(0), rtol=1e-6)
-    np.testing.assert_allclose(rms.var, stream.var(0), rtol=1e-4)
+        rms.update(streams[:, start:start + 7])
+    for seed_index in range(2):  # each seed's row holds its own stream's statistics only
+        np.testing.assert_allclose(rms.mean[seed_index], streams[seed_index].mean(0), rtol=1e-6)
+        np.testing.assert_allclose(rms.var[seed_index], streams[seed_index].var(0), rtol=1e-4)
 
 
 def test_gae_against_hand_computation():
@@ -48,38 +49,51 @@ def test_truncation_bootstraps_only_on_the_dense_task():
                                   [False, False, False, False])
 
 
-def test_flat_parameters_train_exactly_like_per_tensor_adam():
-    torch.manual_seed(0)
-    reference = ppo.Agent(5, 2)
-    flat_agent = ppo.Agent(5, 2)
-    flat_agent.load_state_dict(reference.state_dict())
-    flat = ppo.flatten_parameters(flat_agent)
-    opt_ref = torch.optim.Adam(reference.parameters(), lr=1e-2, eps=1e-5)
-    opt_flat = torch.optim.Adam([flat], lr=1e-2, eps=1e-5, fused=True)
-    obs, actions = torch.randn(64, 5), torch.randn(64, 2)
+def generators(*seeds):
+    return [torch.Generator().manual_seed(seed) for seed in seeds]
+
+
+def test_each_seeds_flat_parameters_train_exactly_like_its_own_per_tensor_adam_and_clip():
+    """Seed k's row of the flat parameters, trained side by side with another seed (one Adam, the clip per
+    seed), follows what torch's per-tensor Adam and clip_grad_norm_ give seed k alone."""
+    side_by_side = ppo.Agent(5, 2, generators(3, 4))
+    alone = [ppo.Agent(5, 2, generators(seed)) for seed in (3, 4)]
+    for k, agent in enumerate(alone):  # each seed's initial weights are those it draws alone
+        torch.testing.assert_close(agent.critic.weights[0][0], side_by_side.critic.weights[0][k])
+    seed_params, grad = ppo.flatten_parameters(side_by_side)
+    opt_flat = torch.optim.Adam(seed_params, lr=1e-2, eps=1e-5, fused=True)
+    opt_alone = [torch.optim.Adam(agent.parameters(), lr=1e-2, eps=1e-5) for agent in alone]
+    obs, actions = torch.randn(2, 64, 5) * 3, torch.randn(2, 64, 2)
     for _ in range(5):
-        for agent, opt, params in ((reference, opt_ref, list(reference.parameters())), (flat_agent, opt_flat, [flat])):
-            loss = -agent.log_prob(obs, actions).mean() + agent.get_value(obs).pow(2).mean()
-            opt.zero_grad(set_to_none=False)
+        loss = -side_by_side.log_prob(obs, actions).mean(1) + side_by_side.get_value(obs).pow(2).mean(1)
+        grad.zero_()
+        loss.sum().backward()
+        ppo.clip_grad_norms(grad, 0.5)
+        opt_flat.step()
+        for k, (agent, opt) in enumerate(zip(alone, opt_alone)):
+            loss = -agent.log_prob(obs[k:k + 1], actions[k:k + 1]).mean() + agent.get_value(obs[k:k + 1]).pow(2).mean()
+            opt.zero_grad()
             loss.backward()
-            nn.utils.clip_grad_norm_(params, 0.5)
+            norm = nn.utils.clip_grad_norm_(list(agent.parameters()), 0.5)
+            assert norm > 0.5  # the clip acts, per seed
             opt.step()
-    for p_ref, p_flat in zip(reference.parameters(), flat_agent.parameters()):
-        torch.testing.assert_close(p_ref, p_flat, rtol=1e-5, atol=1e-6)
-    assert not torch.equal(reference.critic[0].weight, ppo.Agent(5, 2).critic[0].weight)  # it did train
+    for k, agent in enumerate(alone):
+        for name, tensor in agent.state_dict().items():
+            torch.testing.assert_close(tensor[0], side_by_side.state_dict()[name][k], rtol=1e-5, atol=1e-6)
+    assert not torch.equal(alone[0].critic.weights[0], ppo.Agent(5, 2, generators(3)).critic.weights[0])  # it trained
 
 
-def test_numpy_actor_matches_torch_log_prob():
-    torch.manual_seed(0)
-    agent = ppo.Agent(11, 3)
+def test_numpy_actor_matches_torch_log_prob_for_each_seed():
+    agent = ppo.Agent(11, 3, generators(0, 1))
     with torch.no_grad():
-        agent.actor_logstd.fill_(-0.5)
-        agent.actor_mean[-1].weight.normal_()  # so the mean is not ~0
-    obs = np.random.default_rng(1).normal(size=(4000, 11)).astype(np.float32)
-    actions = ppo.sample_action(agent.numpy_actor(), obs, np.random.default_rng(2))
+        agent.actor_logstd.copy_(torch.tensor([[-0.5], [0.3]]).expand(2, 3))
+        agent.actor_mean.weights[-1].normal_()  # so the mean is not ~0
+    obs = np.random.default_rng(1).normal(size=(2, 4000, 11)).astype(np.float32)
+    actions = ppo.sample_action(agent.numpy_actor(), obs, [np.random.default_rng(2), np.random.default_rng(3)])
     mean = agent.actor_mean(torch.from_numpy(obs)).detach().numpy()
-    z = (actions - mean) / math.exp(-0.5)
-    assert abs(z.mean()) < 0.05 and abs(z.std() - 1.0) < 0.05  # actions ~ N(mean, std) of the torch actor
+    for k, logstd in enumerate((-0.5, 0.3)):  # actions ~ N(mean, std) of each seed's torch actor
+        z = (actions[k] - mean[k]) / math.exp(logstd)
+        assert abs(z.mean()) < 0.05 and abs(z.std() - 1.0) < 0.05
 
 
 def test_end_to_end_writes_every_tag(tmp_path, monkeypatch):

@@ -61,20 +61,28 @@ def test_an_episode_split_across_rollouts_is_stitched():
 
 
 def test_discriminator_separates_two_sets_and_the_bonus_is_larger_on_buffer_like_pairs():
-    torch.manual_seed(0)
-    disc = ppo_gasil.Discriminator(4, 2)
-    optimizer = torch.optim.Adam(disc.parameters(), lr=3e-3)
-    policy_obs, policy_actions = torch.randn(1024, 4) + 1.0, torch.randn(1024, 2) + 1.0
+    """Seed 0 trains on its buffer; seed 1, whose buffer is empty, does not train (nor draws random numbers)."""
+    generators = [torch.Generator().manual_seed(seed) for seed in (0, 1)]
+    disc = ppo_gasil.Discriminator(4, 2, generators)
+    disc_params, disc_grad = ppo_gasil.flatten_parameters(disc)
+    optimizer = torch.optim.Adam(disc_params, lr=3e-3)
+    untrained = {name: tensor[1].clone() for name, tensor in disc.state_dict().items()}
+    policy_obs, policy_actions = torch.randn(2, 1024, 4) + 1.0, torch.randn(2, 1024, 2) + 1.0
     buffer_obs, buffer_actions = torch.randn(300, 4) - 1.0, torch.randn(300, 2) - 1.0
+    second_state = generators[1].get_state()
     for _ in range(20):
-        loss, accuracy_policy, accuracy_buffer = ppo_gasil.train_discriminator(
-            disc, optimizer, policy_obs, policy_actions, buffer_obs, buffer_actions, epochs=2, num_minibatches=4)
-    assert accuracy_policy > 0.9 and accuracy_buffer > 0.9 and loss < 0.5
-    bonus_policy = ppo_gasil.imitation_bonus(disc, policy_obs, policy_actions).mean()
-    bonus_buffer = ppo_gasil.imitation_bonus(disc, buffer_obs, buffer_actions).mean()
+        (loss, accuracy_policy, accuracy_buffer) = ppo_gasil.train_discriminator(
+            disc, optimizer, disc_params, disc_grad, policy_obs, policy_actions, [buffer_obs, None],
+            [buffer_actions, None], epochs=2, num_minibatches=4, generators=generators)
+    assert accuracy_policy[0] > 0.9 and accuracy_buffer[0] > 0.9 and loss[0] < 0.5
+    assert np.isnan([loss[1], accuracy_policy[1], accuracy_buffer[1]]).all()
+    assert all(torch.equal(disc.state_dict()[name][1], tensor) for name, tensor in untrained.items())
+    assert torch.equal(generators[1].get_state(), second_state)
+    bonus_policy = ppo_gasil.imitation_bonus(disc, policy_obs, policy_actions)[0].mean()
+    bonus_buffer = ppo_gasil.imitation_bonus(disc, buffer_obs.expand(2, -1, -1), buffer_actions.expand(2, -1, -1))[0].mean()
     assert bonus_buffer > 3 * bonus_policy
-    torch.testing.assert_close(ppo_gasil.imitation_bonus(disc, policy_obs[:5], policy_actions[:5]),
-                               -torch.log(torch.sigmoid(disc.logits(policy_obs[:5], policy_actions[:5]))).detach())
+    torch.testing.assert_close(ppo_gasil.imitation_bonus(disc, policy_obs[:, :5], policy_actions[:, :5]),
+                               -torch.log(torch.sigmoid(disc.logits(policy_obs[:, :5], policy_actions[:, :5]))).detach())
 
 
 def test_end_to_end_writes_every_tag(tmp_path, monkeypatch, capsys):

@@ -73,7 +73,7 @@ def test_a_killed_run_resumes_from_its_checkpoint(script, extra, tmp_path, monke
 
 
 def test_a_checkpoint_is_replaced_atomically(tmp_path, monkeypatch):
-    ppo.save_checkpoint(str(tmp_path), {"script": "ppo", "global_step": 1})
+    ppo.save_checkpoints([str(tmp_path)], [{"script": "ppo", "global_step": 1}])
 
     def crash_mid_write(obj, path):
         with open(path, "wb") as file:
@@ -82,7 +82,7 @@ def test_a_checkpoint_is_replaced_atomically(tmp_path, monkeypatch):
 
     monkeypatch.setattr(torch, "save", crash_mid_write)
     with pytest.raises(KeyboardInterrupt):
-        ppo.save_checkpoint(str(tmp_path), {"script": "ppo", "global_step": 2})
+        ppo.save_checkpoints([str(tmp_path)], [{"script": "ppo", "global_step": 2}])
     assert torch.load(tmp_path / "checkpoint.pt", weights_only=True)["global_step"] == 1
 
 

@@ -87,6 +87,8 @@ def test_slurm_array_maps_task_ids_to_runs_one_to_one(tmp_path, fake_python):
 @pytest.mark.parametrize("args, message", [
     (["--agents", "ppo nope", "--envs", "Hopper-v5", "--seeds", "1"], "unknown agent 'nope'"),
     (["--agents", "ppo", "--envs", "Hopper-v5", "--seeds", "1", "--workers", "0"], "--workers must be a positive"),
+    (["--agents", "ppo", "--envs", "Hopper-v5", "--seeds", "1", "--seeds-per-process", "0"],
+     "--seeds-per-process must be a positive"),
     (["--agents", "ppo", "--envs", "Hopper-v5", "--seeds", "one"], "seeds must be integers, got 'one'"),
     (["--bogus"], "unknown option '--bogus'"),
 ])
@@ -155,3 +157,21 @@ def test_figure_presets_pick_the_papers_agents_and_the_sweep_knows_them_all(tmp_
                     "--out", str(tmp_path / "sweep"), "--dry-run")
     assert dry_run.returncode == 0, dry_run.stderr
     assert len(dry_run.stdout.splitlines()) == len(every_agent)
+
+
+def test_seeds_per_process_packs_the_seeds_not_done_yet(tmp_path, fake_python):
+    env, calls = fake_python
+    out = tmp_path / "sweep"
+    args = ["--agents", "ppo", "--envs", "Hopper-v5", "--seeds", "1 2 3 4 5", "--out", str(out)]
+    packed = sweep(*args, "--seeds-per-process", "5", "--dry-run").stdout.splitlines()
+    assert packed == [f"ppo.py --env Hopper-v5 --seed 1 --num-seeds 5 --exp-name ppo --runs-dir {out}/runs/ppo__Hopper-v5__1-5"]
+    (out / "logs").mkdir(parents=True)
+    (out / "logs" / "ppo__Hopper-v5__3.done").touch()  # seed 3 finished in an earlier, unpacked sweep
+    result = sweep(*args, "--seeds-per-process", "5", env=env)
+    assert result.returncode == 0, result.stderr
+    assert "skip  ppo__Hopper-v5__3 (done)" in result.stdout
+    assert sorted(line.split(" --exp-name")[0] for line in calls.read_text().splitlines()) == [
+        "ppo.py --env Hopper-v5 --seed 1 --num-seeds 2", "ppo.py --env Hopper-v5 --seed 4 --num-seeds 2"]
+    assert sorted(p.name for p in (out / "logs").glob("*.done")) == [f"ppo__Hopper-v5__{s}.done" for s in range(1, 6)]
+    again = sweep(*args, "--seeds-per-process", "3", env=env)  # another packing: every seed is done
+    assert "sweep: 0 runs, 0 done, 0 failed" in again.stdout and len(calls.read_text().splitlines()) == 2
