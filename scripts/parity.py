@@ -209,7 +209,7 @@ def main() -> None:
     run = commands.add_parser("run", help="run the benchmark's missing runs")
     run.add_argument("--cleanrl", type=Path, help="path of CleanRL's ppo_continuous_action.py")
     run.add_argument("--no-cleanrl", action="store_true", help="run only our variants")
-    run.add_argument("--variants", nargs="+", default=["ppo"], choices=VARIANTS)
+    run.add_argument("--variants", nargs="*", default=["ppo"], choices=VARIANTS, help="our variants (none: CleanRL only)")
     run.add_argument("--envs", nargs="+", default=["Hopper-v5"])
     run.add_argument("--seeds", nargs="+", type=int, default=[1, 2, 3, 4, 5])
     run.add_argument("--total-timesteps", type=int, default=1_000_000)
