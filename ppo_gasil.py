@@ -44,7 +44,9 @@ Speed (the same maths, run elsewhere):
 
 import difflib
 import os
+import platform
 import random
+import subprocess
 import sys
 import time
 import warnings
@@ -603,6 +605,27 @@ def load_checkpoints(run_dir: str, script: str) -> tuple[list[str], list[dict]]:
     return run_dirs, checkpoints
 
 
+def provenance() -> dict:
+    """Where a run's numbers come from: the code's commit (and whether tracked files had changes), the
+    versions of what the numbers depend on, and the CPU; logged with the run and kept in its checkpoint."""
+    def git(*command: str) -> str:
+        try:
+            return subprocess.run(["git", *command], cwd=os.path.dirname(os.path.abspath(__file__)), capture_output=True,
+                                  text=True, timeout=10).stdout.strip()
+        except (OSError, subprocess.SubprocessError):  # no git, or not a checkout
+            return ""
+
+    cpu = platform.processor()
+    if os.path.isfile("/proc/cpuinfo"):
+        with open("/proc/cpuinfo") as file:
+            cpu = next((line.split(":", 1)[1].strip() for line in file if line.startswith("model name")), cpu)
+    import mujoco  # imported here: gymnasium imports it only when a MuJoCo task is made
+
+    return {"commit": git("rev-parse", "HEAD") or "unknown", "dirty": bool(git("status", "--porcelain", "--untracked-files=no")),
+            "python": platform.python_version(), "torch": str(torch.__version__), "gymnasium": gym.__version__,
+            "mujoco": mujoco.__version__, "numpy": np.__version__, "cpu": cpu}
+
+
 RESUME_MAY_CHANGE = ("resume", "runs_dir", "torch_threads", "save_every", "track", "wandb_project_name",
                      "wandb_entity")  # flags that do not change what the run computes
 
@@ -733,6 +756,10 @@ def main() -> None:
         for writer, seed in zip(writers, seeds):
             writer.add_text("hyperparameters", "|param|value|\n|-|-|\n"
                             + "\n".join(f"|{key}|{value}|" for key, value in {**vars(args), "seed": seed}.items()))
+    run_provenance = provenance()  # again on resume, at the resumed step: the code may have moved on
+    for writer in writers:
+        writer.add_text("provenance", "|what|value|\n|-|-|\n" + "\n".join(f"|{key}|{value}|" for key, value in
+                                                                           run_provenance.items()), global_step)
 
     start_step, start_time = global_step, time.time()
     last_print = start_time
@@ -916,6 +943,7 @@ def main() -> None:
         if iteration % args.save_every == 0 or iteration == num_iterations:
             save_checkpoints(run_dirs, [{
                 "script": "ppo_gasil", "args": vars(args), "run_names": [os.path.basename(d) for d in run_dirs],
+                "provenance": run_provenance,
                 "seed": seeds[k], "iteration": iteration, "global_step": global_step,
                 "agent": seed_rows(agent.state_dict(), k),
                 "optimizer": optimizer.state[seed_params[k]], "obs_rms": obs_rms.state_dict(k),

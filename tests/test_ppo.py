@@ -1,6 +1,7 @@
 """ppo.py: its pieces (normalisation, GAE, truncation, flat parameters), an end-to-end run, seeding, bad input."""
 
 import math
+import subprocess
 
 import gymnasium as gym
 import numpy as np
@@ -9,7 +10,7 @@ import torch
 import torch.nn as nn
 
 import ppo
-from conftest import SMOKE_FLAGS, assert_clear_error, read_scalars, read_text, run_cli, run_main
+from conftest import REPO, SMOKE_FLAGS, assert_clear_error, read_scalars, read_text, run_cli, run_main
 
 PPO_TAGS = {"charts/episodic_return", "charts/episodic_length", "charts/learning_rate", "charts/SPS",
             "losses/value_loss", "losses/policy_loss", "losses/entropy", "losses/approx_kl", "losses/clipfrac",
@@ -106,7 +107,14 @@ def test_end_to_end_writes_every_tag(tmp_path, monkeypatch):
     assert returns and all(math.isfinite(r) and r > 0 for r in returns)
     lrs = [value for _, value in scalars["charts/learning_rate"]]
     assert lrs == pytest.approx([3e-4, 2.25e-4, 1.5e-4, 0.75e-4])  # annealed linearly
-    assert "|episodic|True|" in read_text(run_dir)["hyperparameters/text_summary"]
+    text = read_text(run_dir)
+    assert "|episodic|True|" in text["hyperparameters/text_summary"]
+    # Provenance: the commit of this checkout, the library versions, in the TEXT tab and the checkpoint.
+    commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=REPO, capture_output=True, text=True).stdout.strip()
+    assert f"|commit|{commit}|" in text["provenance/text_summary"] and len(commit) == 40
+    provenance = torch.load(run_dir / "checkpoint.pt", weights_only=True)["provenance"]
+    assert provenance["commit"] == commit and provenance["torch"] == str(torch.__version__)
+    assert provenance["gymnasium"] == gym.__version__ and provenance["numpy"] == np.__version__ and provenance["cpu"]
 
 
 def test_same_seed_gives_identical_numbers_and_another_seed_does_not(tmp_path, monkeypatch):
