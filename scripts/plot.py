@@ -6,17 +6,21 @@
     python scripts/plot.py runs --out docs/mine --agents ppo ee_first_exp # any agents, in this order
 
 Reads every run directory under the given folders (named `{env}__{agent}__{seed}__{time}`, as the
-agent scripts name them; the agent is the run's --exp-name, which scripts/sweep.sh sets), groups runs
-by (env, agent), and averages `charts/episodic_return` over the episodes that end in each of --points
-equal bins of steps, carrying the last value over an empty bin. One panel per env shows, per agent,
-the mean over seeds with a band of one std. It writes OUT.png, and OUT.csv and OUT.md with, per env
-and agent: the seed count, the final return (each seed's mean over the episodes in its last 10% of
-steps) as mean and std (ddof 0) over seeds, and its interquartile mean with a bootstrap 95% CI over
-seeds.
+agent scripts name them; the agent is the run's --exp-name, which scripts/sweep.sh sets) and every
+compact record (`*.json`, from scripts/records.py), groups runs by (env, agent), and averages
+`charts/episodic_return` over the episodes that end in each of --points equal bins of steps, carrying
+the last value over an empty bin (a record's curve is already binned: its bins are read as episodes at
+their ends). One panel per env shows, per agent, the mean over seeds with a band of one std. It writes
+OUT.png, and OUT.csv and OUT.md with, per env and agent: the seed count, the final return (each seed's
+mean over the episodes in its last 10% of steps) as mean ± std (ddof 1) over seeds, each seed's final,
+and an interval where one means something: with 5 or more seeds a 95% stratified-bootstrap CI of the
+mean (rliable, 2,000 resamples, fixed random state); with 2 to 4 the range of the seeds, labelled so,
+as a bootstrap of so few values is no 95% interval; with 1 none.
 """
 
 import argparse
 import csv
+import json
 import re
 import sys
 import textwrap
@@ -41,10 +45,18 @@ FIGURES = {
 }
 
 
-def load_runs(folders: list[Path]) -> dict[tuple[str, str], list[tuple[int, np.ndarray, np.ndarray]]]:
-    """(env, agent) -> [(seed, steps, returns)] for every run directory with events under the folders."""
+def load_runs(folders: list[Path]) -> dict[tuple[str, str], list[tuple[int, np.ndarray, np.ndarray, float]]]:
+    """(env, agent) -> [(seed, steps, returns, final return)] for every run directory with events, and every
+    compact record, under the folders."""
     runs = defaultdict(list)
     for folder in folders:
+        for path in sorted(folder.rglob("*.json")):
+            record = json.loads(path.read_text())
+            curve = record["curves"]["episodic_return"]
+            ends = record["bin_steps"] * np.arange(1, len(curve) + 1)
+            kept = [i for i, value in enumerate(curve) if value is not None]
+            runs[(record["env"], record["agent"])].append(
+                (record["seed"], ends[kept], np.array(curve, dtype=float)[kept], record["final_return"]))
         for run_dir in sorted({path.parent for path in folder.rglob("events.out.tfevents.*")}):
             match = RUN_NAME.match(run_dir.name)
             if not match:
@@ -56,7 +68,8 @@ def load_runs(folders: list[Path]) -> dict[tuple[str, str], list[tuple[int, np.n
             scalars = events.Scalars(TAG)
             steps = np.array([s.step for s in scalars])
             returns = np.array([s.value for s in scalars])
-            runs[(match["env"], match["agent"])].append((int(match["seed"]), steps, returns))
+            runs[(match["env"], match["agent"])].append((int(match["seed"]), steps, returns,
+                                                         final_return(steps, returns)))
     return runs
 
 
@@ -75,18 +88,21 @@ def final_return(steps: np.ndarray, returns: np.ndarray) -> float:
     return float(returns[steps >= 0.9 * steps.max()].mean())
 
 
-def interquartile_mean(values: np.ndarray) -> float:
-    """The mean of the middle half: drop the lowest and highest quarter (floor of n/4 values each)."""
-    values = np.sort(values)
-    cut = len(values) // 4
-    return float(values[cut:len(values) - cut].mean())
+MIN_SEEDS_FOR_CI = 5
 
 
-def bootstrap_ci(values: np.ndarray, samples: int = 10_000, seed: int = 0) -> tuple[float, float]:
-    """A 95% percentile-bootstrap interval of the interquartile mean, resampling seeds."""
-    rng = np.random.default_rng(seed)
-    resampled = [interquartile_mean(rng.choice(values, len(values))) for _ in range(samples)]
-    return float(np.percentile(resampled, 2.5)), float(np.percentile(resampled, 97.5))
+def interval(finals: np.ndarray) -> tuple[float, float, str]:
+    """(low, high, what it is) for a group's finals: a 95% stratified-bootstrap CI of the mean (rliable)
+    from MIN_SEEDS_FOR_CI seeds on, the range of the seeds below that, nothing for one seed."""
+    if len(finals) >= MIN_SEEDS_FOR_CI:
+        from rliable import library as rly  # the plot extra's; only needed here
+
+        _, ci = rly.get_interval_estimates({"agent": finals[:, None]}, lambda scores: np.array([scores.mean()]),
+                                           reps=2000, random_state=np.random.RandomState(0))
+        return float(ci["agent"][0, 0]), float(ci["agent"][1, 0]), f"95% CI (rliable bootstrap, {len(finals)} seeds)"
+    if len(finals) > 1:
+        return float(finals.min()), float(finals.max()), f"range of the {len(finals)} seeds (too few for a CI)"
+    return float("nan"), float("nan"), "none (1 seed)"
 
 
 def main() -> None:
@@ -118,17 +134,18 @@ def main() -> None:
             if (env, agent) not in runs:
                 continue
             group = sorted(runs[(env, agent)], key=lambda run: run[0])
-            edges = np.linspace(0, min(steps.max() for _, steps, _ in group), args.points + 1)
-            curves = np.array([binned_curve(steps, returns, edges) for _, steps, returns in group])
+            edges = np.linspace(0, min(steps.max() for _, steps, _, _ in group), args.points + 1)
+            curves = np.array([binned_curve(steps, returns, edges) for _, steps, returns, _ in group])
             centres = (edges[:-1] + edges[1:]) / 2
             mean, std = np.nanmean(curves, 0), np.nanstd(curves, 0)
             ax.plot(centres, mean, label=agent)
             ax.fill_between(centres, mean - std, mean + std, alpha=0.2)
-            finals = np.array([final_return(steps, returns) for _, steps, returns in group])
-            low, high = bootstrap_ci(finals)
+            finals = np.array([final for *_, final in group])
+            low, high, method = interval(finals)
             rows.append({"env": env, "agent": agent, "seeds": len(group), "final_mean": finals.mean(),
-                         "final_std": finals.std(), "iqm": interquartile_mean(finals), "iqm_ci_low": low,
-                         "iqm_ci_high": high})
+                         "final_std": finals.std(ddof=1) if len(finals) > 1 else float("nan"),
+                         "finals": " ".join(f"{seed}:{final:.1f}" for (seed, *_), final in zip(group, finals)),
+                         "interval_low": low, "interval_high": high, "interval": method})
         ax.set_title(env)
         ax.set_xlabel("environment steps")
         ax.xaxis.set_major_formatter(EngFormatter())  # 200k, 1M: readable in a narrow panel
@@ -144,9 +161,11 @@ def main() -> None:
         writer = csv.DictWriter(file, fieldnames=list(rows[0]))
         writer.writeheader()
         writer.writerows(rows)
-    lines = ["| env | agent | seeds | final return (mean ± std) | IQM [95% bootstrap CI] |", "|---|---|---|---|---|"]
-    lines += [f"| {r['env']} | {r['agent']} | {r['seeds']} | {r['final_mean']:.1f} ± {r['final_std']:.1f} | "
-              f"{r['iqm']:.1f} [{r['iqm_ci_low']:.1f}, {r['iqm_ci_high']:.1f}] |" for r in rows]
+    lines = ["| env | agent | seeds | final return, mean ± std (ddof 1) | per seed | interval |", "|---|---|---|---|---|---|"]
+    lines += [f"| {r['env']} | {r['agent']} | {r['seeds']} | {r['final_mean']:.1f}"
+              + (f" ± {r['final_std']:.1f}" if r["seeds"] > 1 else "") + f" | {r['finals'].replace(' ', ', ')} | "
+              + (f"[{r['interval_low']:.1f}, {r['interval_high']:.1f}] {r['interval']}" if r["seeds"] > 1 else r["interval"])
+              + " |" for r in rows]
     args.out.with_suffix(".md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
     print(f"wrote {args.out.with_suffix('.png')}, .csv and .md")

@@ -12,7 +12,9 @@
 # by side; a run's KEY is then agent__env__FIRST-LAST. Each run logs its console to OUT/logs/KEY.log and
 # its TensorBoard events (one run directory per seed) to OUT/runs/KEY/; a run that exits 0 leaves
 # OUT/logs/agent__env__SEED.done for each of its seeds, so a restarted sweep skips those seeds, however
-# they are packed. An unfinished run's partial events are moved to OUT/incomplete/ (kept, not plotted) before it
+# they are packed. With --results DIR, each finished run also leaves its seeds' compact records
+# (scripts/records.py: DIR/env/agent/seedS.json, to commit), and a seed whose record is in DIR counts
+# as done: a campaign restarted on another machine goes on where its committed records end. An unfinished run's partial events are moved to OUT/incomplete/ (kept, not plotted) before it
 # starts again. A failing run does not stop the others: the sweep reports it at the end and exits 1.
 # The SLURM array's task i runs line i of OUT/commands.tsv through `sweep.sh --out OUT --task i`, the
 # same code path the local back end takes.
@@ -41,7 +43,7 @@ REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 PYTHON="${PYTHON:-python}"
 die() { echo "sweep.sh: error: $*" >&2; exit 2; }
 
-agents="" envs="" seeds="" workers=1 per_process=1 out="" dry_run=0 slurm=0 submit=0 slurm_opts="" task=""
+agents="" envs="" seeds="" workers=1 per_process=1 out="" results="" dry_run=0 slurm=0 submit=0 slurm_opts="" task=""
 extra=()
 while (($#)); do
     case "$1" in
@@ -50,6 +52,7 @@ while (($#)); do
         --seeds) seeds="${2-}"; shift 2 ;;
         --workers) workers="${2-}"; shift 2 ;;
         --seeds-per-process) per_process="${2-}"; shift 2 ;;
+        --results) results="${2-}"; shift 2 ;;
         --out) out="${2-}"; shift 2 ;;
         --dry-run) dry_run=1; shift ;;
         --slurm) slurm=1; shift ;;
@@ -62,6 +65,7 @@ while (($#)); do
 done
 [[ -n "$out" ]] || die "--out DIR is required"
 out="$(mkdir -p "$out" && cd "$out" && pwd)"
+[[ -z "$results" ]] || results="$(mkdir -p "$results" && cd "$results" && pwd)"
 commands="$out/commands.tsv"
 
 # The per-seed done markers of a run KEY (agent__env__SEED or agent__env__FIRST-LAST).
@@ -70,11 +74,19 @@ seed_markers() {
     for ((seed = ${range%-*}; seed <= ${range#*-}; seed++)); do echo "$out/logs/${prefix}__$seed.done"; done
 }
 
+# Whether a seed's run is done: its done marker, or its record in --results.
+seed_done() {  # marker path (OUT/logs/agent__env__SEED.done)
+    local name="${1##*/}" agent env seed
+    name="${name%.done}" agent="${name%%__*}" seed="${name##*__}"
+    env="${name#*__}" env="${env%__*}"
+    [[ -e "$1" ]] || [[ -n "$results" && -e "$results/$env/$agent/seed$seed.json" ]]
+}
+
 # One run: skip it if all its seeds are done, else set aside its partial events, run it, and mark it
 # done (each of its seeds) or failed.
 run_one() {
     local key="$1" cmd="$2" marker pending=0
-    for marker in $(seed_markers "$key"); do [[ -e "$marker" ]] || pending=1; done
+    for marker in $(seed_markers "$key"); do seed_done "$marker" || pending=1; done
     if ((!pending)); then echo "skip  $key (done)"; return 0; fi
     mkdir -p "$out/logs" "$out/incomplete"
     if [[ -d "$out/runs/$key" ]]; then mv "$out/runs/$key" "$out/incomplete/$key.$(date +%s)"; fi
@@ -82,6 +94,10 @@ run_one() {
     echo "start $key"
     if (cd "$REPO" && OMP_NUM_THREADS=1 eval "$PYTHON $cmd") > "$out/logs/$key.log" 2>&1; then
         for marker in $(seed_markers "$key"); do touch "$marker"; done; echo "done  $key"
+        if [[ -n "$results" ]]; then
+            (cd "$REPO" && eval "$PYTHON scripts/records.py $(printf %q "$out/runs/$key") --out $(printf %q "$results")") \
+                >> "$out/logs/$key.log" 2>&1 || echo "FAIL  $key: no record made (see $out/logs/$key.log)"
+        fi
     else
         touch "$out/logs/$key.failed"; echo "FAIL  $key (see $out/logs/$key.log)"; return 1
     fi
@@ -115,7 +131,7 @@ for env in $envs; do
     for agent in $agents; do
         first="" count=0
         for seed in $(printf '%s\n' $seeds | sort -n -u); do
-            if [[ -e "$out/logs/${agent}__${env}__$seed.done" ]]; then echo "skip  ${agent}__${env}__$seed (done)"; continue; fi
+            if seed_done "$out/logs/${agent}__${env}__$seed.done"; then echo "skip  ${agent}__${env}__$seed (done)"; continue; fi
             if [[ -n "$first" ]] && ((seed == first + count && count < per_process)); then
                 count=$((count + 1))
             else
@@ -139,7 +155,7 @@ if ((slurm)); then
 #SBATCH --cpus-per-task=1
 #SBATCH --output=$out/logs/slurm-%A_%a.out
 $( [[ -n "$slurm_opts" ]] && printf '#SBATCH %s\n' $slurm_opts )
-PYTHON=$(printf %q "$PYTHON") exec bash $(printf %q "$REPO/scripts/sweep.sh") --out $(printf %q "$out") --task "\$SLURM_ARRAY_TASK_ID"
+PYTHON=$(printf %q "$PYTHON") exec bash $(printf %q "$REPO/scripts/sweep.sh") --out $(printf %q "$out")$( [[ -n "$results" ]] && printf ' --results %q' "$results") --task "\$SLURM_ARRAY_TASK_ID"
 EOF
     mkdir -p "$out/logs"
     echo "wrote $job: $total tasks"

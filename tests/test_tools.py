@@ -1,6 +1,7 @@
 """scripts/: the seed sweep (local and SLURM back ends) and the plotter, on fake runs and synthetic logs."""
 
 import csv
+import json
 import os
 import subprocess
 import sys
@@ -124,22 +125,37 @@ def test_plot_draws_the_figure_and_a_table_of_the_known_values(tmp_path):
         ("Walker2d-v5", "agent_a", "5"), ("Walker2d-v5", "agent_b", "2")]
     a, b = rows[0], rows[1]
     assert float(a["final_mean"]) == pytest.approx(np.mean(finals["agent_a"]))
-    assert float(a["final_std"]) == pytest.approx(np.std(finals["agent_a"]))
-    assert float(a["iqm"]) == pytest.approx(30.0)  # the outlier 1000 and the lowest value are cut
-    assert float(a["iqm_ci_low"]) <= 30.0 <= float(a["iqm_ci_high"])
-    assert float(b["final_mean"]) == pytest.approx(6.0) and float(b["final_std"]) == pytest.approx(1.0)
-    assert "| Hopper-v5 | agent_a | 5 | 220.0 ± 390.1 |" in out.with_suffix(".md").read_text()
+    assert float(a["final_std"]) == pytest.approx(np.std(finals["agent_a"], ddof=1))
+    assert a["finals"] == "1:10.0 2:20.0 3:30.0 4:40.0 5:1000.0"
+    assert a["interval"] == "95% CI (rliable bootstrap, 5 seeds)"
+    assert 10.0 <= float(a["interval_low"]) < 220.0 < float(a["interval_high"]) <= 1000.0
+    assert float(b["final_mean"]) == pytest.approx(6.0) and float(b["final_std"]) == pytest.approx(np.sqrt(2))
+    assert b["interval"] == "range of the 2 seeds (too few for a CI)"
+    assert (float(b["interval_low"]), float(b["interval_high"])) == (5.0, 7.0)
+    table = out.with_suffix(".md").read_text()
+    assert "| Hopper-v5 | agent_a | 5 | 220.0 ± 436.2 | 1:10.0, 2:20.0, 3:30.0, 4:40.0, 5:1000.0 | [" in table
+    assert "| Hopper-v5 | agent_b | 2 | 6.0 ± 1.4 | 1:5.0, 2:7.0 | [5.0, 7.0] range of the 2 seeds (too few for a CI) |" in table
+
+
+def test_one_seed_gets_no_interval_and_records_plot_like_event_files(tmp_path):
+    runs = tmp_path / "runs"
+    steps = np.arange(100, 10_001, 100)
+    write_run(runs, "Hopper-v5", "agent_a", 1, steps, np.where(steps >= 9000, 50.0, -1.0))
+    records = tmp_path / "results"
+    made = subprocess.run([sys.executable, str(REPO / "scripts" / "records.py"), str(runs), "--out", str(records)],
+                          capture_output=True, text=True, timeout=120)
+    assert made.returncode == 0 and "0 made" in made.stdout  # a run without its TEXT tab is not a finished run
+    out = tmp_path / "fig"
+    result = subprocess.run([sys.executable, str(REPO / "scripts" / "plot.py"), str(runs), "--out", str(out)],
+                            capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert "| Hopper-v5 | agent_a | 1 | 50.0 | 1:50.0 | none (1 seed) |" in out.with_suffix(".md").read_text()
 
 
 def test_binned_curve_averages_each_bin_and_carries_over_empty_ones():
     edges = np.array([0.0, 10.0, 20.0, 30.0])
     curve = plot.binned_curve(np.array([2, 5, 25]), np.array([1.0, 3.0, 7.0]), edges)
     np.testing.assert_array_equal(curve, [2.0, 2.0, 7.0])
-
-
-def test_interquartile_mean():
-    assert plot.interquartile_mean(np.array([4.0, 1.0, 100.0, 2.0, 3.0])) == 3.0
-    assert plot.interquartile_mean(np.array([1.0, 3.0])) == 2.0
 
 
 def test_figure_presets_pick_the_papers_agents_and_the_sweep_knows_them_all(tmp_path):
@@ -175,3 +191,45 @@ def test_seeds_per_process_packs_the_seeds_not_done_yet(tmp_path, fake_python):
     assert sorted(p.name for p in (out / "logs").glob("*.done")) == [f"ppo__Hopper-v5__{s}.done" for s in range(1, 6)]
     again = sweep(*args, "--seeds-per-process", "3", env=env)  # another packing: every seed is done
     assert "sweep: 0 runs, 0 done, 0 failed" in again.stdout and len(calls.read_text().splitlines()) == 2
+
+
+def test_a_real_runs_record_holds_its_identity_curve_final_and_provenance_and_plots_as_its_events(tmp_path):
+    runs, records = tmp_path / "runs", tmp_path / "results"
+    flags = ["--total-timesteps", "2048", "--num-steps", "512", "--num-minibatches", "4", "--update-epochs", "2",
+             "--runs-dir", str(runs), "--seed", "3"]
+    assert subprocess.run([sys.executable, str(REPO / "ppo.py"), *flags], capture_output=True, timeout=300).returncode == 0
+    make = [sys.executable, str(REPO / "scripts" / "records.py"), str(runs), "--out", str(records), "--bin", "512"]
+    assert "1 made" in subprocess.run(make, capture_output=True, text=True, timeout=120).stdout
+    assert "0 made, 1 kept" in subprocess.run(make, capture_output=True, text=True, timeout=120).stdout
+    record = json.loads((records / "Hopper-v5" / "ppo" / "seed3.json").read_text())
+    assert (record["agent"], record["env"], record["seed"], record["steps"]) == ("ppo", "Hopper-v5", 3, 2048)
+    assert record["flags"]["num_steps"] == 512 and record["flags"]["episodic"] is True
+    assert len(record["curves"]["episodic_return"]) == 4 and record["final_episodes"] > 0
+    assert len(record["provenance"]["commit"]) == 40 and record["provenance"]["torch"]
+    tables = []
+    for source in (runs, records):  # the same table from the event files and from the record
+        out = tmp_path / source.name
+        subprocess.run([sys.executable, str(REPO / "scripts" / "plot.py"), str(source), "--out", str(out)], check=True,
+                       capture_output=True, timeout=120)
+        tables.append(out.with_suffix(".md").read_text())
+    assert tables[0] == tables[1] and f"| 1 | {record['final_return']:.1f} |" in tables[0]
+
+
+def test_a_seed_with_a_committed_record_is_done_and_a_finished_run_makes_its_records(tmp_path, fake_python):
+    env, calls = fake_python
+    out, results = tmp_path / "sweep", tmp_path / "results"
+    (results / "Hopper-v5" / "ppo").mkdir(parents=True)
+    (results / "Hopper-v5" / "ppo" / "seed2.json").write_text("{}")  # from another machine's campaign
+    args = ["--agents", "ppo", "--envs", "Hopper-v5", "--seeds", "1 2 3", "--seeds-per-process", "3",
+            "--out", str(out), "--results", str(results)]
+    result = sweep(*args, env=env)
+    assert result.returncode == 0, result.stderr
+    assert "skip  ppo__Hopper-v5__2 (done)" in result.stdout
+    lines = calls.read_text().splitlines()
+    runs = [line for line in lines if line.startswith("ppo.py")]
+    assert [line.split(" --exp-name")[0] for line in runs] == ["ppo.py --env Hopper-v5 --seed 1",
+                                                              "ppo.py --env Hopper-v5 --seed 3"]
+    assert sorted(line for line in lines if "records.py" in line) == sorted(
+        f"scripts/records.py {out}/runs/ppo__Hopper-v5__{seed} --out {results}" for seed in (1, 3))
+    job = sweep(*args, "--slurm", env=env)
+    assert job.returncode == 0 and f"--results {results}" in (out / "sweep.sbatch").read_text()

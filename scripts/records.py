@@ -1,0 +1,126 @@
+"""Compact result records: one small JSON file per finished run, to commit in place of event files.
+
+    python scripts/records.py sweeps/main/runs --out results          # every finished run under the folders
+    python scripts/records.py RUN_DIR ... --out results --overwrite    # make them again
+
+A run directory (named `{env}__{agent}__{seed}__{time}` by the agent scripts; the agent is its
+--exp-name) is finished when its last `charts/SPS` step is the run's last iteration. Its record,
+`OUT/{env}/{agent}/seed{seed}.json`, holds:
+- identity: agent, env, seed, and the run's flags (the TEXT tab's hyper-parameters);
+- curves: `charts/episodic_return` averaged over the episodes that end in each --bin steps (10,000 by
+  default; null for a bin with none), and, where the run logs them, `charts/nu` and
+  `charts/buffer_return_max` averaged per bin in the same way;
+- final_return: the mean return of the episodes that end in the run's last 10% of steps (as
+  scripts/plot.py computes it), with the count of those episodes;
+- steps, wall_time_s (first to last event: for a resumed run, the time it was stopped included) and
+  sps (the run's last `charts/SPS`; for a resumed run, since its resume);
+- provenance: the run's first provenance entry (commit, dirty tree, library versions, CPU), and the
+  directory it was made from.
+An existing record is kept (a campaign goes on where its committed records end) unless --overwrite.
+"""
+
+import argparse
+import ast
+import json
+import re
+import sys
+from pathlib import Path
+
+import numpy as np
+from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+RUN_NAME = re.compile(r"^(?P<env>.+?)__(?P<agent>.+)__(?P<seed>\d+)__\d+(?:_\d+)?$")
+CURVES = {"episodic_return": "charts/episodic_return", "nu": "charts/nu", "buffer_return_max": "charts/buffer_return_max"}
+
+
+def table_rows(text: str) -> dict[str, str]:
+    """The |key|value| rows of a markdown table written to the TEXT tab."""
+    return dict(line.strip("|").split("|", 1) for line in text.splitlines()[2:] if line.count("|") >= 3)
+
+
+def value(text: str):
+    """A flag's value as its Python literal where it is one (3, 0.5, True, None), else the string."""
+    try:
+        return ast.literal_eval(text)
+    except (ValueError, SyntaxError):
+        return text
+
+
+def binned(steps: np.ndarray, values: np.ndarray, bin_size: int, last_step: int) -> list:
+    """The mean of the values logged in each bin of bin_size steps (bin i holds steps (i*b, (i+1)*b]), None if none."""
+    bins = (np.maximum(steps, 1) - 1) // bin_size
+    return [float(values[bins == i].mean()) if np.any(bins == i) else None for i in range(-(-last_step // bin_size))]
+
+
+def record(run_dir: Path, bin_size: int) -> dict | None:
+    """The record of a finished run directory, or None if it is not a finished run."""
+    match = RUN_NAME.match(run_dir.name)
+    if not match:
+        return None
+    events = EventAccumulator(str(run_dir), size_guidance={"scalars": 0, "tensors": 0})
+    events.Reload()
+    scalars, texts = events.Tags()["scalars"], events.Tags()["tensors"]
+    if "charts/SPS" not in scalars or "hyperparameters/text_summary" not in texts:
+        return None
+    text = {tag: [e.tensor_proto.string_val[0].decode() for e in events.Tensors(tag)] for tag in texts}
+    flags = {key: value(v) for key, v in table_rows(text["hyperparameters/text_summary"][0]).items()}
+    batch = flags["num_envs"] * flags["num_steps"]
+    last_step = flags["total_timesteps"] // batch * batch
+    sps = events.Scalars("charts/SPS")
+    if sps[-1].step != last_step:
+        return None  # unfinished
+    curves, final, episodes = {}, None, 0
+    for name, tag in CURVES.items():
+        if tag in scalars:
+            logged = events.Scalars(tag)
+            steps, values = np.array([e.step for e in logged]), np.array([e.value for e in logged])
+            curves[name] = binned(steps, values, bin_size, last_step)
+            if name == "episodic_return":
+                last = steps >= 0.9 * steps.max()
+                final, episodes = float(values[last].mean()), int(last.sum())
+    provenance = table_rows(text["provenance/text_summary"][0]) if "provenance/text_summary" in text else {}
+    walls = [e.wall_time for tag in scalars for e in events.Scalars(tag)]
+    return {"agent": match["agent"], "env": match["env"], "seed": int(match["seed"]), "flags": flags,
+            "bin_steps": bin_size, "curves": curves, "final_return": final, "final_episodes": episodes,
+            "steps": last_step, "wall_time_s": round(max(walls) - min(walls), 1), "sps": int(sps[-1].value),
+            "provenance": {key: value(v) if key == "dirty" else v for key, v in provenance.items()},
+            "run_dir": run_dir.name}
+
+
+def record_path(out: Path, env: str, agent: str, seed: int) -> Path:
+    return out / env / agent / f"seed{seed}.json"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("folders", nargs="+", type=Path, help="run directories, or folders holding them")
+    parser.add_argument("--out", type=Path, required=True, help="the records' folder (e.g. results/)")
+    parser.add_argument("--bin", type=int, default=10_000, help="steps per curve bin")
+    parser.add_argument("--overwrite", action="store_true", help="make existing records again")
+    args = parser.parse_args()
+    if missing := [str(f) for f in args.folders if not f.is_dir()]:
+        parser.error(f"no such folder: {' '.join(missing)}")
+    if args.bin < 1:
+        parser.error(f"--bin must be a positive number of steps, got {args.bin}")
+    run_dirs = sorted({path.parent for folder in args.folders for path in folder.rglob("events.out.tfevents.*")})
+    made = kept = skipped = 0
+    for run_dir in run_dirs:
+        match = RUN_NAME.match(run_dir.name)
+        if match and record_path(args.out, match["env"], match["agent"], int(match["seed"])).exists() and not args.overwrite:
+            kept += 1
+            continue
+        result = record(run_dir, args.bin)
+        if result is None:
+            skipped += 1
+            print(f"not finished (no record): {run_dir}")
+            continue
+        path = record_path(args.out, result["env"], result["agent"], result["seed"])
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(result, indent=1) + "\n")
+        made += 1
+    print(f"records: {made} made, {kept} kept, {skipped} runs not finished, in {args.out}")
+    sys.exit(0)
+
+
+if __name__ == "__main__":
+    main()
