@@ -716,17 +716,25 @@ def provenance() -> dict:
             "mujoco": mujoco.__version__, "numpy": np.__version__, "cpu": cpu}
 
 
+def given_flags(argv: list[str]) -> set[str]:
+    """The names of the flags written on the command line (--flag, --flag=value, --no-flag), default or not."""
+    names = {arg[2:].split("=", 1)[0].replace("-", "_") for arg in argv if arg.startswith("--")}
+    return {name[3:] if name.startswith("no_") and name[3:] in Args.__dataclass_fields__ else name for name in names}
+
+
 RESUME_MAY_CHANGE = ("resume", "runs_dir", "torch_threads", "save_every", "track", "wandb_project_name",
                      "wandb_entity")  # flags that do not change what the run computes
 
 
-def resumed_args(given: Args, checkpoint: dict) -> Args:
+def resumed_args(given: Args, checkpoint: dict, written: set[str]) -> Args:
     """The resumed run's own flags. Another flag given with --resume that differs from them stops the
-    run: continuing with other flags (another env, say) would silently be another experiment."""
+    run: continuing with other flags (another env, say) would silently be another experiment. A flag
+    counts as given if it was written on the command line (even with its default value) or differs
+    from its default."""
     saved = Args(**{**checkpoint["args"], **{name: getattr(given, name) for name in RESUME_MAY_CHANGE}})
     defaults = Args()
     for name, value in vars(given).items():
-        if value != getattr(defaults, name) and value != getattr(saved, name):
+        if (name in written or value != getattr(defaults, name)) and value != getattr(saved, name):
             sys.exit(f"error: --resume continues a run with its own flags, but --{name.replace('_', '-')} {value} "
                      f"differs from the run's {getattr(saved, name)}")
     return saved
@@ -739,7 +747,7 @@ def main() -> None:
     checkpoints = None
     if args.resume:
         run_dirs, checkpoints = load_checkpoints(args.resume, "ee_ppo")
-        args = resumed_args(args, checkpoints[0])
+        args = resumed_args(args, checkpoints[0], given_flags(sys.argv[1:]))
     check_args(args)
     num_seeds, num_envs = args.num_seeds, args.num_envs
     seeds = [args.seed + index for index in range(num_seeds)]
@@ -875,7 +883,14 @@ def main() -> None:
     obs_rms.update(raw_obs)
     next_obs = normalize(raw_obs)
 
+    stage = None
     for iteration in range(first_iteration, num_iterations + 1):
+        if args.schedule != "direct" and exploration_weight(global_step, args) != stage:  # say what this stage rewards
+            stage = exploration_weight(global_step, args)
+            explored = {"rnd": "r_ext + r_exp (RND)", "none": "r_ext alone", "random": "r_ext, uniformly random actions"}
+            print(f"step {global_step}: " + (f"exploration stage (nu = 1): reward {explored[args.explore_mode]}"
+                                             if stage == 1.0 else "self-imitation stage (nu = 0): reward r_im = -log D(s, a)"),
+                  flush=True)
         if args.anneal_lr:
             optimizer.param_groups[0]["lr"] = (1.0 - (iteration - 1.0) / num_iterations) * args.learning_rate
         actor = agent.numpy_actor()
@@ -939,7 +954,9 @@ def main() -> None:
                 print(f"seed {seeds[seed_index]}: buffer empty: no imitation bonus and no discriminator training "
                       "until an episode ends")
             elif buffer.episodes and was_empty[seed_index]:
-                print(f"step {global_step}: seed {seeds[seed_index]}'s buffer holds its first episode; imitation bonus on")
+                in_use = args.schedule == "direct" or nu_buf[-1, 0, 0] == 0.0
+                print(f"step {global_step}: seed {seeds[seed_index]}'s buffer holds its first episode; D trains on it"
+                      + ("; imitation bonus on" if in_use else ", but r_im is not used in the exploration stage"))
         imitation = np.zeros_like(rewards_buf)
         disc_figures = np.full((3, num_seeds), np.nan)
         if any(buffer.episodes for buffer in buffers):

@@ -552,17 +552,25 @@ def provenance() -> dict:
             "mujoco": mujoco.__version__, "numpy": np.__version__, "cpu": cpu}
 
 
+def given_flags(argv: list[str]) -> set[str]:
+    """The names of the flags written on the command line (--flag, --flag=value, --no-flag), default or not."""
+    names = {arg[2:].split("=", 1)[0].replace("-", "_") for arg in argv if arg.startswith("--")}
+    return {name[3:] if name.startswith("no_") and name[3:] in Args.__dataclass_fields__ else name for name in names}
+
+
 RESUME_MAY_CHANGE = ("resume", "runs_dir", "torch_threads", "save_every", "track", "wandb_project_name",
                      "wandb_entity")  # flags that do not change what the run computes
 
 
-def resumed_args(given: Args, checkpoint: dict) -> Args:
+def resumed_args(given: Args, checkpoint: dict, written: set[str]) -> Args:
     """The resumed run's own flags. Another flag given with --resume that differs from them stops the
-    run: continuing with other flags (another env, say) would silently be another experiment."""
+    run: continuing with other flags (another env, say) would silently be another experiment. A flag
+    counts as given if it was written on the command line (even with its default value) or differs
+    from its default."""
     saved = Args(**{**checkpoint["args"], **{name: getattr(given, name) for name in RESUME_MAY_CHANGE}})
     defaults = Args()
     for name, value in vars(given).items():
-        if value != getattr(defaults, name) and value != getattr(saved, name):
+        if (name in written or value != getattr(defaults, name)) and value != getattr(saved, name):
             sys.exit(f"error: --resume continues a run with its own flags, but --{name.replace('_', '-')} {value} "
                      f"differs from the run's {getattr(saved, name)}")
     return saved
@@ -575,7 +583,7 @@ def main() -> None:
     checkpoints = None
     if args.resume:
         run_dirs, checkpoints = load_checkpoints(args.resume, "ppo_rnd")
-        args = resumed_args(args, checkpoints[0])
+        args = resumed_args(args, checkpoints[0], given_flags(sys.argv[1:]))
     check_args(args)
     num_seeds, num_envs = args.num_seeds, args.num_envs
     seeds = [args.seed + index for index in range(num_seeds)]

@@ -131,3 +131,11 @@ def test_the_quick_start_command_runs(tmp_path):
     (run_dir,) = (tmp_path / "runs").iterdir()
     assert run_dir.name.startswith("Hopper-v5__ee_ppo__1__")
     assert read_scalars(run_dir)["charts/nu"] == [(2048, 1.0)]
+
+
+def test_the_console_says_what_each_stage_rewards(tmp_path, monkeypatch, capsys):
+    run_main("ee_ppo", SMOKE_FLAGS + ["--schedule", "first_exp", "--explore-steps", "1024"], tmp_path, monkeypatch)
+    out = capsys.readouterr().out
+    assert "step 0: exploration stage (nu = 1): reward r_ext + r_exp (RND)" in out
+    assert "D trains on it, but r_im is not used in the exploration stage" in out and "imitation bonus on" not in out
+    assert "step 1024: self-imitation stage (nu = 0): reward r_im = -log D(s, a)" in out

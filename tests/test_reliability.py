@@ -130,6 +130,8 @@ def test_bad_checkpoints_are_refused_and_nothing_is_changed(finished_run, tmp_pa
     assert_clear_error("ppo_rnd", ["--resume", str(finished_run), "--env", "Walker2d-v5"],
                           "--env Walker2d-v5 differs from the run's Hopper-v5", runs, monkeypatch, capsys)
     assert_clear_error("ppo_rnd", ["--resume", str(tmp_path / "nowhere")], "no checkpoint at", runs, monkeypatch, capsys)
+    assert_clear_error("ppo_rnd", ["--resume", str(finished_run), "--num-steps", "2048"],  # a default, written
+                          "--num-steps 2048 differs from the run's 512", runs, monkeypatch, capsys)
     assert {path.name: path.read_bytes() for path in finished_run.iterdir()} == before
 
     truncated = tmp_path / "truncated"
