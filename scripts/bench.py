@@ -8,7 +8,9 @@ Each script runs as a user would run it (its default hyper-parameters, one torch
 at a time, so the figures are comparable with each other and with the raw rate measured in the same
 run. SPS is the script's own final `charts/SPS` figure (each seed's steps / seconds since its loop
 started); with S seeds a process makes S x SPS seed-steps per second, and the table gives that and its
-ratio to the 1-seed process of the same script. Peak RSS is the child process's maximum resident set
+ratio to the 1-seed process of the same script. The 1-seed process runs first and again last, and the
+ratio is to the mean of the two, so that a machine whose speed drifts during the run shows it (the
+two 1-seed figures differ) instead of skewing the ratios. Peak RSS is the child process's maximum resident set
 size, also as a ratio to S x the 1-seed process's. A benchmark, not a test: it asserts nothing.
 """
 
@@ -71,7 +73,7 @@ def main() -> None:
         parser.error(f"no such agent script: {' '.join(unknown)} (choose from {' '.join(AGENTS)})")
     if bad := [n for n in args.num_seeds if n < 1]:
         parser.error(f"--num-seeds must be positive, got {bad[0]}")
-    seed_counts = [1] + sorted(set(args.num_seeds) - {1})
+    seed_counts = [1] + sorted(set(args.num_seeds) - {1}) + [1]
 
     raw = raw_step_rate(args.env, args.steps)
     print(f"{args.env}, {args.steps} steps per seed, {os.cpu_count()} CPUs")
@@ -80,10 +82,11 @@ def main() -> None:
     print(f"| raw env step, random actions | | {raw:.0f} | 1.00 | | | |")
     with tempfile.TemporaryDirectory() as runs_dir:
         for script in args.agents:
-            for num_seeds in seed_counts:
-                sps, rss = run_agent(script, args.env, args.steps, num_seeds, runs_dir)
-                if num_seeds == 1:
-                    single_rate, single_rss = sps, rss
+            measured = [(num_seeds, *run_agent(script, args.env, args.steps, num_seeds, runs_dir))
+                        for num_seeds in seed_counts]
+            single = [(sps, rss) for num_seeds, sps, rss in measured if num_seeds == 1]
+            single_rate, single_rss = np.mean([sps for sps, _ in single]), np.mean([rss for _, rss in single])
+            for num_seeds, sps, rss in measured:
                 rate = sps * num_seeds
                 print(f"| {script} | {num_seeds} | {rate} | {rate / raw:.2f} | {rate / single_rate:.2f} | {rss:.0f} | "
                       f"{rss / (num_seeds * single_rss):.2f} |", flush=True)
