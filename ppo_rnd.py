@@ -47,6 +47,7 @@ import difflib
 import os
 import platform
 import random
+import signal
 import subprocess
 import sys
 import time
@@ -692,6 +693,12 @@ def main() -> None:
         writer.add_text("provenance", "|what|value|\n|-|-|\n" + "\n".join(f"|{key}|{value}|" for key, value in
                                                                            run_provenance.items()), global_step)
 
+    # SIGTERM, or SIGUSR1 (what SLURM sends before a time limit with --signal): finish this iteration,
+    # write the checkpoint and stop, so that --resume loses nothing.
+    stop_signals = []
+    for stop in (signal.SIGTERM, signal.SIGUSR1):
+        signal.signal(stop, lambda number, frame: stop_signals.append(signal.Signals(number).name))
+
     start_step, start_time = global_step, time.time()
     last_print = start_time
     recent_returns = [deque(maxlen=10) for _ in seeds]
@@ -845,7 +852,7 @@ def main() -> None:
             writer.add_scalar("charts/intrinsic_reward", bonus[:, seed_index].mean(), global_step)
             writer.add_scalar("losses/rnd_loss", rnd_loss[seed_index], global_step)
             writer.flush()  # an interrupted run keeps every finished iteration's curve
-        if iteration % args.save_every == 0 or iteration == num_iterations:
+        if iteration % args.save_every == 0 or iteration == num_iterations or stop_signals:
             save_checkpoints(run_dirs, [{
                 "script": "ppo_rnd", "args": vars(args), "run_names": [os.path.basename(d) for d in run_dirs],
                 "provenance": run_provenance,
@@ -864,6 +871,10 @@ def main() -> None:
             eta = (args.total_timesteps - global_step) / max(sps, 1)
             print(f"step {global_step:>9}/{args.total_timesteps}  return(last 10) {mean_return}  "
                   f"SPS {sps:5d}  ETA {eta / 60:6.1f} min", flush=True)
+        if stop_signals and iteration < num_iterations:
+            envs.close()
+            sys.exit(f"error: stopped by {stop_signals[0]} at step {global_step}, its checkpoint written: continue "
+                     f"with --resume {run_dirs[0]}")
 
     envs.close()
     for writer in writers:

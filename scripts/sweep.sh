@@ -5,6 +5,7 @@
 #       --workers 2 --out sweeps/main -- --total-timesteps 300000
 #   scripts/sweep.sh ... --dry-run            # list the commands, run nothing
 #   scripts/sweep.sh ... --slurm [--submit]   # write (and submit) one job array, a task per run
+#   scripts/sweep.sh ... --slurm --slurm-opts "--partition cpu --mem=4G" --workers 20   # at most 20 at once
 #   scripts/sweep.sh ... --seeds "1 2 3 4 5" --seeds-per-process 5   # one process per (agent, env)
 #
 # Everything after `--` goes to every run. With --seeds-per-process N, consecutive seeds that are not
@@ -16,8 +17,12 @@
 # (scripts/records.py: DIR/env/agent/seedS.json, to commit), and a seed whose record is in DIR counts
 # as done: a campaign restarted on another machine goes on where its committed records end. An unfinished run's partial events are moved to OUT/incomplete/ (kept, not plotted) before it
 # starts again. A failing run does not stop the others: the sweep reports it at the end and exits 1.
-# The SLURM array's task i runs line i of OUT/commands.tsv through `sweep.sh --out OUT --task i`, the
-# same code path the local back end takes.
+# The SLURM array's task i runs line i of its own frozen copy of the commands (OUT/commands.STAMP.tsv,
+# beside OUT/sweep.STAMP.sbatch) through `sweep.sh --out OUT --commands FILE --task i`, the same code
+# path the local back end takes. The array asks SLURM for --requeue and for SIGUSR1 five minutes before
+# a task's time limit (--signal=B:USR1@300), which the run answers with a checkpoint; a requeued task
+# then resumes it. --workers N becomes the array's %N throttle; the time limit is 24:00:00 unless
+# --slurm-opts gives --time.
 set -uo pipefail
 
 # Agent name -> script and flags: the paper's five agents (Fig. 3), the exploration ablations (Fig. 4)
@@ -40,17 +45,18 @@ declare -A AGENT=(
 )
 
 REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+SLURM_TIME_DEFAULT="24:00:00"  # a task's limit unless --slurm-opts gives --time; a run cut by it resumes on requeue
 PYTHON="${PYTHON:-python}"
 die() { echo "sweep.sh: error: $*" >&2; exit 2; }
 
-agents="" envs="" seeds="" workers=1 per_process=1 out="" results="" dry_run=0 slurm=0 submit=0 slurm_opts="" task=""
+agents="" envs="" seeds="" workers=1 workers_given=0 per_process=1 out="" results="" task_commands="" dry_run=0 slurm=0 submit=0 slurm_opts="" task=""
 extra=()
 while (($#)); do
     case "$1" in
         --agents) agents="${2-}"; shift 2 ;;
         --envs) envs="${2-}"; shift 2 ;;
         --seeds) seeds="${2-}"; shift 2 ;;
-        --workers) workers="${2-}"; shift 2 ;;
+        --workers) workers="${2-}" workers_given=1; shift 2 ;;
         --seeds-per-process) per_process="${2-}"; shift 2 ;;
         --results) results="${2-}"; shift 2 ;;
         --out) out="${2-}"; shift 2 ;;
@@ -59,6 +65,7 @@ while (($#)); do
         --submit) submit=1; shift ;;
         --slurm-opts) slurm_opts="${2-}"; shift 2 ;;
         --task) task="${2-}"; shift 2 ;;
+        --commands) task_commands="${2-}"; shift 2 ;;
         --) shift; extra=("$@"); break ;;
         *) die "unknown option '$1' (see the header of scripts/sweep.sh)" ;;
     esac
@@ -82,17 +89,32 @@ seed_done() {  # marker path (OUT/logs/agent__env__SEED.done)
     [[ -e "$1" ]] || [[ -n "$results" && -e "$results/$env/$agent/seed$seed.json" ]]
 }
 
-# One run: skip it if all its seeds are done, else set aside its partial events, run it, and mark it
-# done (each of its seeds) or failed.
+# One run: skip it if all its seeds are done; continue it with --resume if it left a checkpoint (a
+# kill, the end of a session, a SLURM time limit or preemption), else set aside its partial events and
+# start it. SIGTERM or SIGUSR1 to the sweep goes on to the run, which then writes its checkpoint and
+# stops. Mark it done (each of its seeds) or failed.
 run_one() {
-    local key="$1" cmd="$2" marker pending=0
+    local key="$1" cmd="$2" marker pending=0 checkpoint child status
     for marker in $(seed_markers "$key"); do seed_done "$marker" || pending=1; done
     if ((!pending)); then echo "skip  $key (done)"; return 0; fi
     mkdir -p "$out/logs" "$out/incomplete"
-    if [[ -d "$out/runs/$key" ]]; then mv "$out/runs/$key" "$out/incomplete/$key.$(date +%s)"; fi
+    checkpoint="$(find "$out/runs/$key" -name checkpoint.pt -print -quit 2>/dev/null)"
+    if [[ -n "$checkpoint" ]]; then  # the script, and its run's own flags from the checkpoint
+        cmd="${cmd%% *} --resume $(printf %q "$(dirname "$checkpoint")")"
+        echo "resume $key"
+    else
+        if [[ -d "$out/runs/$key" ]]; then mv "$out/runs/$key" "$out/incomplete/$key.$(date +%s)"; fi
+        echo "start $key"
+    fi
     rm -f "$out/logs/$key.failed"
-    echo "start $key"
-    if (cd "$REPO" && OMP_NUM_THREADS=1 eval "$PYTHON $cmd") > "$out/logs/$key.log" 2>&1; then
+    echo "=== $(date -u '+%F %T') $cmd" >> "$out/logs/$key.log"
+    (cd "$REPO" && OMP_NUM_THREADS=1 eval "exec $PYTHON $cmd") >> "$out/logs/$key.log" 2>&1 &
+    child=$!
+    trap 'kill -TERM "$child" 2> /dev/null' TERM USR1
+    wait "$child"; status=$?
+    while kill -0 "$child" 2> /dev/null; do wait "$child"; status=$?; done  # a signal ended the wait, not the run
+    trap - TERM USR1
+    if ((status == 0)); then
         for marker in $(seed_markers "$key"); do touch "$marker"; done; echo "done  $key"
         if [[ -n "$results" ]]; then
             (cd "$REPO" && eval "$PYTHON scripts/records.py $(printf %q "$out/runs/$key") --out $(printf %q "$results")") \
@@ -103,7 +125,8 @@ run_one() {
     fi
 }
 
-if [[ -n "$task" ]]; then  # one task of a SLURM array (or run by hand): line $task of commands.tsv
+if [[ -n "$task" ]]; then  # one task of a SLURM array (or run by hand): line $task of its commands file
+    [[ -z "$task_commands" ]] || commands="$task_commands"
     [[ -f "$commands" ]] || die "no $commands: run the sweep with --slurm first"
     line="$(sed -n "${task}p" "$commands")"
     [[ -n "$line" ]] || die "--task $task: $commands has $(wc -l < "$commands") lines"
@@ -147,15 +170,27 @@ total=$(wc -l < "$commands")
 if ((dry_run)); then cut -f2 "$commands"; exit 0; fi
 
 if ((slurm)); then
-    job="$out/sweep.sbatch"
+    # A submission reads its own frozen copy of the commands: a later call cannot change a queued array.
+    stamp="$(date +%Y%m%d-%H%M%S)-$$"
+    frozen="$out/commands.$stamp.tsv" job="$out/sweep.$stamp.sbatch"
+    cp "$commands" "$frozen"
+    # --slurm-opts: each option with its value ("--partition cpu" or "--time=01:00:00") on one #SBATCH line.
+    sbatch_lines=() time_given=0
+    for word in $slurm_opts; do
+        if [[ "$word" == -* || ${#sbatch_lines[@]} -eq 0 ]]; then sbatch_lines+=("$word"); else sbatch_lines[-1]+=" $word"; fi
+        [[ "$word" == --time* || "$word" == -t* ]] && time_given=1
+    done
+    ((time_given)) || sbatch_lines+=("--time=$SLURM_TIME_DEFAULT")
     cat > "$job" <<EOF
 #!/usr/bin/env bash
 #SBATCH --job-name=ee-rl-sweep
-#SBATCH --array=1-$total
+#SBATCH --array=1-$total$( ((workers_given)) && printf '%%%s' "$workers")
 #SBATCH --cpus-per-task=1
 #SBATCH --output=$out/logs/slurm-%A_%a.out
-$( [[ -n "$slurm_opts" ]] && printf '#SBATCH %s\n' $slurm_opts )
-PYTHON=$(printf %q "$PYTHON") exec bash $(printf %q "$REPO/scripts/sweep.sh") --out $(printf %q "$out")$( [[ -n "$results" ]] && printf ' --results %q' "$results") --task "\$SLURM_ARRAY_TASK_ID"
+#SBATCH --signal=B:USR1@300
+#SBATCH --requeue
+$(printf '#SBATCH %s\n' "${sbatch_lines[@]}")
+PYTHON=$(printf %q "$PYTHON") exec bash $(printf %q "$REPO/scripts/sweep.sh") --out $(printf %q "$out")$( [[ -n "$results" ]] && printf ' --results %q' "$results") --commands $(printf %q "$frozen") --task "\$SLURM_ARRAY_TASK_ID"
 EOF
     mkdir -p "$out/logs"
     echo "wrote $job: $total tasks"
@@ -166,13 +201,16 @@ EOF
     exit $?
 fi
 
-# Local back end: at most $workers runs at a time, each on one torch thread.
-failed=0
+# Local back end: at most $workers runs at a time, each on one torch thread. SIGTERM or SIGUSR1 goes on
+# to the running runs (each writes its checkpoint) and starts no more.
+failed=0 stopping=0
+trap 'stopping=1; kill -TERM $(jobs -rp) 2> /dev/null' TERM USR1
 while IFS=$'\t' read -r key cmd; do
-    while (($(jobs -rp | wc -l) >= workers)); do wait -n; done
+    while ((!stopping)) && (($(jobs -rp | wc -l) >= workers)); do wait -n; done
+    ((stopping)) && break
     run_one "$key" "$cmd" &
 done < "$commands"
-wait
+while [[ -n "$(jobs -rp)" ]]; do wait; done
 while IFS=$'\t' read -r key _; do [[ -e "$out/logs/$key.failed" ]] && { echo "failed: $key"; failed=$((failed + 1)); }; done < "$commands"
 echo "sweep: $total runs, $((total - failed)) done, $failed failed"
 ((failed == 0))

@@ -178,3 +178,65 @@ def test_evaluate_refuses_bad_checkpoints(tmp_path):
                           ([tmp_path], "is not a readable checkpoint")):
         result = evaluate(*args)
         assert result.returncode == 1 and message in result.stderr and "Traceback" not in result.stderr
+
+
+SWEEP_FLAGS = ["--", *SHORT, "--total-timesteps", "6144"]
+
+
+def wait_for_checkpoint(folder, step, seconds=120):
+    deadline = time.time() + seconds
+    while time.time() < deadline:
+        try:
+            if any(torch.load(path, weights_only=True)["global_step"] >= step for path in folder.rglob("checkpoint.pt")):
+                return
+        except Exception:  # caught between a temp file and its rename: try again
+            pass
+        time.sleep(0.05)
+    raise AssertionError(f"no checkpoint at step {step} under {folder}")
+
+
+def finished_sweep_run(out):
+    (run_dir,) = (out / "runs").glob("*/Hopper-v5__ppo__1__*")
+    assert load(run_dir)["global_step"] == 6144
+    assert [step for step, _ in read_scalars(run_dir)["charts/SPS"]] == list(range(512, 6145, 512))  # none twice
+    return run_dir
+
+
+def test_a_killed_sweep_resumes_its_run_from_the_checkpoint(tmp_path):
+    out = tmp_path / "sweep"
+    args = ["bash", str(REPO / "scripts" / "sweep.sh"), "--agents", "ppo", "--envs", "Hopper-v5", "--seeds", "1",
+            "--out", str(out), *SWEEP_FLAGS]
+    sweep = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
+                             env={**os.environ, "PYTHON": sys.executable})
+    wait_for_checkpoint(out, 1536)
+    os.killpg(sweep.pid, signal.SIGKILL)  # the whole sweep, run and all, as the end of a session does
+    sweep.wait()
+    again = subprocess.run(args, capture_output=True, text=True, timeout=300, env={**os.environ, "PYTHON": sys.executable})
+    assert again.returncode == 0, again.stdout + again.stderr
+    assert "resume ppo__Hopper-v5__1" in again.stdout and not any((out / "incomplete").iterdir())
+    run_dir = finished_sweep_run(out)
+    assert "resuming" in (out / "logs" / "ppo__Hopper-v5__1.log").read_text()
+    assert load(run_dir)["obs_rms"]["count"] > 6144  # it went on from the saved state, not from scratch
+
+
+def test_sigterm_to_a_slurm_task_checkpoints_and_its_requeue_resumes(tmp_path):
+    out = tmp_path / "sweep"
+    made = subprocess.run(["bash", str(REPO / "scripts" / "sweep.sh"), "--agents", "ppo", "--envs", "Hopper-v5",
+                           "--seeds", "1", "--out", str(out), "--slurm", *SWEEP_FLAGS], capture_output=True, text=True,
+                          env={**os.environ, "PYTHON": sys.executable})  # the job script keeps the python it was made with
+    assert made.returncode == 0, made.stderr
+    (job,) = out.glob("sweep.*.sbatch")
+    task_env = {**os.environ, "SLURM_ARRAY_TASK_ID": "1"}
+    task = subprocess.Popen(["bash", str(job)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=task_env)
+    wait_for_checkpoint(out, 1024)
+    task.send_signal(signal.SIGUSR1)  # what --signal=B:USR1@300 sends to the batch shell before the time limit
+    output, _ = task.communicate(timeout=120)
+    assert task.returncode == 1 and "FAIL  ppo__Hopper-v5__1" in output
+    log = (out / "logs" / "ppo__Hopper-v5__1.log").read_text()
+    assert "error: stopped by SIGTERM at step" in log  # passed on to the run, which wrote its checkpoint
+    stopped_at = int(log.split("stopped by SIGTERM at step ")[1].split(",")[0])
+    (run_dir,) = (out / "runs").glob("*/Hopper-v5__ppo__1__*")
+    assert load(run_dir)["global_step"] == stopped_at < 6144  # nothing after the checkpoint was lost
+    requeued = subprocess.run(["bash", str(job)], capture_output=True, text=True, timeout=300, env=task_env)
+    assert requeued.returncode == 0 and "resume ppo__Hopper-v5__1" in requeued.stdout, requeued.stdout
+    finished_sweep_run(out)

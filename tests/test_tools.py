@@ -74,12 +74,20 @@ def test_slurm_array_maps_task_ids_to_runs_one_to_one(tmp_path, fake_python):
     out = tmp_path / "sweep"
     args = ["--agents", "ppo ee_interval", "--envs", "Hopper-v5", "--seeds", "1 2 3", "--out", str(out)]
     expected = sweep(*args, "--dry-run").stdout.splitlines()
-    result = sweep(*args, "--slurm", "--slurm-opts", "--time=01:00:00 --mem=4G", env=env)
+    result = sweep(*args, "--slurm", "--slurm-opts", "--partition cpu --time=01:00:00 --mem=4G", "--workers", "3",
+                   env=env)
     assert result.returncode == 0, result.stderr
-    job = (out / "sweep.sbatch").read_text()
-    assert "#SBATCH --array=1-6" in job and "#SBATCH --time=01:00:00" in job and "#SBATCH --mem=4G" in job
+    (job_path,) = out.glob("sweep.*.sbatch")
+    job = job_path.read_text().splitlines()
+    for line in ("#SBATCH --array=1-6%3", "#SBATCH --partition cpu", "#SBATCH --time=01:00:00", "#SBATCH --mem=4G",
+                 "#SBATCH --requeue", "#SBATCH --signal=B:USR1@300"):
+        assert line in job
+    assert not any(line.startswith("#SBATCH --time=24") for line in job)  # the default only without --time
+    # A later call with other seeds rewrites commands.tsv, not the file this array reads.
+    assert sweep(*args[:-4], "--seeds", "7", "--out", str(out), "--slurm", env=env).returncode == 0
+    assert "#SBATCH --time=24:00:00" in max(out.glob("sweep.*.sbatch"), key=lambda p: p.stat().st_mtime).read_text()
     for task_id in range(1, 7):  # run the generated job script as SLURM would, one task at a time
-        task = subprocess.run(["bash", str(out / "sweep.sbatch")], env={**env, "SLURM_ARRAY_TASK_ID": str(task_id)},
+        task = subprocess.run(["bash", str(job_path)], env={**env, "SLURM_ARRAY_TASK_ID": str(task_id)},
                               capture_output=True, text=True, timeout=60)
         assert task.returncode == 0, task.stderr
     assert calls.read_text().splitlines() == expected  # task i ran the i-th command, each once
@@ -232,4 +240,4 @@ def test_a_seed_with_a_committed_record_is_done_and_a_finished_run_makes_its_rec
     assert sorted(line for line in lines if "records.py" in line) == sorted(
         f"scripts/records.py {out}/runs/ppo__Hopper-v5__{seed} --out {results}" for seed in (1, 3))
     job = sweep(*args, "--slurm", env=env)
-    assert job.returncode == 0 and f"--results {results}" in (out / "sweep.sbatch").read_text()
+    assert job.returncode == 0 and f"--results {results}" in next(out.glob("sweep.*.sbatch")).read_text()
