@@ -24,13 +24,15 @@ is):
   CleanRL's NormalizeReward does, instead of a rollout at a time;
 - `ppo_torch_sampling`: actions drawn with torch (its global RNG) instead of numpy.
 
-Each CleanRL (env, seed) is one subprocess in OUT/cleanrl_ppo/{env}/seed{S}/; each of our (variant, env)
-is one subprocess that trains all the seeds side by side (--num-seeds), in OUT/{variant}/{env}/seeds{A-B}/.
-Each has its console log; a run that exits 0 leaves a `done` file there and a restarted call skips it. `table` reads every finished
-run's `charts/episodic_return`, takes each seed's final return (the mean over the episodes that end in
-its last 10% of steps, as scripts/plot.py does), and tabulates per (task, variant) the seeds, mean ±
-std (ddof 1) and per-seed finals, and each variant against CleanRL: the difference of means with
-Welch's 95% t-interval and p-value (two-sided; with 5 seeds a side only a large gap is detectable).
+Each CleanRL (env, seed) is one subprocess in OUT/cleanrl_ppo/{env}/seed{S}/; each of our (variant,
+env) is one subprocess that trains all the seeds side by side (--num-seeds), in
+OUT/{variant}/{env}/seeds{A-B}/. Each has its console log; a run that exits 0 leaves a `done` file
+there and a restarted call skips it. `table` reads every finished run's `charts/episodic_return` (runs
+without their `done` file are left out), takes each seed's final return (the mean over the episodes
+that end in its last 10% of steps, as scripts/plot.py does), and tabulates per (task, variant) the
+seeds, mean ± std (ddof 1) and per-seed finals, and each variant against CleanRL: the difference of
+means with Welch's 95% t-interval and p-value (two-sided; with 5 seeds a side only a large gap is
+detectable).
 """
 
 import argparse
@@ -170,12 +172,12 @@ def welch(a: np.ndarray, b: np.ndarray) -> tuple[float, float, float, float]:
 
 
 def table(folders: list[Path]) -> str:
-    from plot import final_return, load_runs
+    from plot import load_runs
 
-    runs = load_runs(folders)
-    finals = {key: np.array([final_return(steps, returns) for _, steps, returns in sorted(group, key=lambda r: r[0])])
-              for key, group in runs.items()}
-    seeds = {key: [seed for seed, _, _ in sorted(group, key=lambda r: r[0])] for key, group in runs.items()}
+    finished = sorted({done.parent for folder in folders for done in folder.rglob("done")})  # runs still going are left out
+    runs = load_runs(finished)
+    finals = {key: np.array([final for *_, final in sorted(group, key=lambda r: r[0])]) for key, group in runs.items()}
+    seeds = {key: [seed for seed, *_ in sorted(group, key=lambda r: r[0])] for key, group in runs.items()}
     lines = ["| task | agent | seeds | final return, mean ± std (ddof 1) | per seed | minus CleanRL [Welch 95% CI], p |",
              "|---|---|---|---|---|---|"]
     for env, agent in sorted(finals, key=lambda key: (key[1].endswith("_dense"), key[0], key[1] != CLEANRL

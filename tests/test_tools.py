@@ -241,3 +241,63 @@ def test_a_seed_with_a_committed_record_is_done_and_a_finished_run_makes_its_rec
         f"scripts/records.py {out}/runs/ppo__Hopper-v5__{seed} --out {results}" for seed in (1, 3))
     job = sweep(*args, "--slurm", env=env)
     assert job.returncode == 0 and f"--results {results}" in next(out.glob("sweep.*.sbatch")).read_text()
+
+
+# A stand-in for CleanRL's script, written the Gymnasium 0.29 way it is: TransformObservation without a
+# space, SyncVectorEnv's default autoreset, infos["final_info"] as a list of per-env dicts.
+FAKE_CLEANRL = '''
+import sys
+import gymnasium as gym
+import numpy as np
+
+def make_env():
+    env = gym.wrappers.RecordEpisodeStatistics(gym.make("Hopper-v5"))
+    return gym.wrappers.TransformObservation(env, lambda obs: np.clip(obs, -10, 10))
+
+envs = gym.vector.SyncVectorEnv([make_env for _ in range(2)])
+envs.reset(seed=0)
+rewards, returns = [], []
+for _ in range(300):
+    _, reward, _, _, infos = envs.step(np.zeros((2, 3)))
+    rewards.append(reward)
+    for info in infos.get("final_info", []):
+        if info and "episode" in info:
+            returns.append(float(info["episode"]["r"]))
+rewards = np.array(rewards)
+print(f"argv {sys.argv[1:]} episodes {len(returns)} nonzero {np.count_nonzero(rewards)} sum {rewards.sum():.3f} "
+      f"returns {sum(returns):.3f}")
+'''
+
+
+def test_parity_runs_cleanrls_gymnasium_0_29_code_on_the_episodic_task(tmp_path):
+    script = tmp_path / "ppo_continuous_action.py"
+    script.write_text(FAKE_CLEANRL)
+    result = subprocess.run([sys.executable, str(REPO / "scripts" / "parity.py"), "_cleanrl", str(script), "--episodic",
+                             "--", "--seed", "3"], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    words = result.stdout.split()
+    episodes, nonzero = int(words[words.index("episodes") + 1]), int(words[words.index("nonzero") + 1])
+    assert "argv ['--seed', '3']" in result.stdout and episodes > 0
+    assert nonzero == episodes  # episodic: one reward per episode, at its end, with SAME_STEP autoreset
+    paid, logged = float(words[words.index("sum") + 1]), float(words[words.index("returns") + 1])
+    assert abs(paid - logged) < 1e-3  # the logged (dense) returns are the episodic rewards paid
+
+
+def test_parity_table_compares_each_variant_with_cleanrl_over_finished_runs_only(tmp_path):
+    steps = np.arange(100, 10_001, 100)
+    finals = {"cleanrl_ppo": [300.0, 320.0, 340.0], "ppo": [310.0, 330.0, 350.0], "ppo_cut_sum": [200.0, 205.0, 210.0]}
+    for agent, values in finals.items():
+        for seed, final in enumerate(values, start=1):
+            job = tmp_path / agent / "Hopper-v5" / f"seed{seed}"
+            write_run(job / "runs", "Hopper-v5", agent, seed, steps, np.where(steps >= 9000, final, 0.0))
+            (job / "done").touch()
+    write_run(tmp_path / "ppo_clip10" / "Hopper-v5" / "seeds1-5" / "runs", "Hopper-v5", "ppo_clip10", 1, steps,
+              np.ones(len(steps)))  # still running: no done file
+    result = subprocess.run([sys.executable, str(REPO / "scripts" / "parity.py"), "table", str(tmp_path)],
+                            capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    rows = {line.split(" | ")[1]: line for line in result.stdout.splitlines()[2:]}
+    assert sorted(rows) == ["cleanrl_ppo", "ppo", "ppo_cut_sum"]
+    assert "| 3 | 320.0 ± 20.0 | 1: 300, 2: 320, 3: 340 |  |" in rows["cleanrl_ppo"]
+    assert "+10.0 [-35.3, +55.3], p = 0.57" in rows["ppo"]  # Welch, df 4: t = 0.61, no detectable difference
+    assert "-115.0 [" in rows["ppo_cut_sum"] and "p = 0.00" in rows["ppo_cut_sum"]
