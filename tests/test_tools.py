@@ -300,4 +300,4 @@ def test_parity_table_compares_each_variant_with_cleanrl_over_finished_runs_only
     assert sorted(rows) == ["cleanrl_ppo", "ppo", "ppo_cut_sum"]
     assert "| 3 | 320.0 ± 20.0 | 1: 300, 2: 320, 3: 340 |  |" in rows["cleanrl_ppo"]
     assert "+10.0 [-35.3, +55.3], p = 0.57" in rows["ppo"]  # Welch, df 4: t = 0.61, no detectable difference
-    assert "-115.0 [" in rows["ppo_cut_sum"] and "p = 0.00" in rows["ppo_cut_sum"]
+    assert "-115.0 [-161.1, -68.9], p = 0.01" in rows["ppo_cut_sum"]  # df ~2.2: a clear gap
