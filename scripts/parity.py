@@ -5,6 +5,8 @@
     python scripts/parity.py run ... --dense --envs Hopper-v5                    # the dense task
     python scripts/parity.py run ... --variants ppo ppo_clip10 --no-cleanrl      # our ablations only
     python scripts/parity.py table ~/parity --out docs/parity_table.md           # the tables
+    python scripts/records.py ~/parity --out results/parity                       # compact records, to commit
+    python scripts/parity.py table results/parity                                 # the tables from them
 
 CleanRL's file is run from the path given, unchanged (its code stays outside this repo), under three
 shims that let its Gymnasium-0.29 code run on Gymnasium 1.x with the semantics it was written for:
@@ -29,7 +31,8 @@ env) is one subprocess that trains all the seeds side by side (--num-seeds), in
 OUT/{variant}/{env}/seeds{A-B}/. Each has its console log; a run that exits 0 leaves a `done` file
 there and a restarted call skips it. `table` reads every finished run's `charts/episodic_return` (runs
 without their `done` file are left out), takes each seed's final return (the mean over the episodes
-that end in its last 10% of steps, as scripts/plot.py does), and tabulates per (task, variant) the
+that end in its last 10% of steps, as scripts/plot.py does; or the compact records of them that
+scripts/records.py makes), and tabulates per (task, variant) the
 seeds, mean ± std (ddof 1) and per-seed finals, and each variant against CleanRL: the difference of
 means with Welch's 95% t-interval and p-value (two-sided; with 5 seeds a side only a large gap is
 detectable).
@@ -175,7 +178,8 @@ def table(folders: list[Path]) -> str:
     from plot import load_runs
 
     finished = sorted({done.parent for folder in folders for done in folder.rglob("done")})  # runs still going are left out
-    runs = load_runs(finished)
+    records = [folder for folder in folders if next(folder.rglob("*.json"), None)]  # scripts/records.py's: all finished
+    runs = load_runs(finished + records)
     finals = {key: np.array([final for *_, final in sorted(group, key=lambda r: r[0])]) for key, group in runs.items()}
     seeds = {key: [seed for seed, *_ in sorted(group, key=lambda r: r[0])] for key, group in runs.items()}
     lines = ["| task | agent | seeds | final return, mean ± std (ddof 1) | per seed | minus CleanRL [Welch 95% CI], p |",

@@ -35,7 +35,7 @@ CURVES = {"episodic_return": "charts/episodic_return", "nu": "charts/nu", "buffe
 
 def table_rows(text: str) -> dict[str, str]:
     """The |key|value| rows of a markdown table written to the TEXT tab."""
-    return dict(line.strip("|").split("|", 1) for line in text.splitlines()[2:] if line.count("|") >= 3)
+    return {line.split("|")[1]: line.split("|")[2] for line in text.splitlines()[2:] if line.count("|") >= 3}
 
 
 def value(text: str):
