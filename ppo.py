@@ -220,8 +220,9 @@ class ReturnScaler:
     next). It then has the scale of the discounted return the critic regresses, wherever in an episode
     the reward comes: an episodic reward's spike G is followed by gamma*G, gamma^2*G, ..., the mirror of
     the value targets gamma^k*G before it. Cut at every episode's end (as this scaler did until the
-    parity study, docs/parity.md), it saw only the bare spike, divided by ~sqrt(50 / episode length)
-    times less, and ppo.py stalled near 200 on episodic Hopper while CleanRL's PPO climbed.
+    parity study, docs/parity.md), it saw only the bare spike: its divisor was smaller by a factor that
+    grows with the episode's length (about 3 for 100-step episodes, 6 for 1,000, at gamma = 0.99), the
+    scaled reward as much larger, and ppo.py stalled near 200 on episodic Hopper while CleanRL's climbed.
 
     An episodic reward is one spike of the size of a whole episode's return (hundreds to thousands),
     which would swamp the value loss unscaled; one global divisor keeps the ranking of episodes. Unlike
