@@ -244,17 +244,18 @@ class RunningMeanStd:
 
 
 class ReturnScaler:
-    """Divide a reward stream by the running std of its discounted sum (CleanRL's NormalizeReward), once
-    per rollout: the statistics take in the rollout's sums, then divide all its rewards.
+    """Divide a reward stream by the running std of its discounted sum, as CleanRL's NormalizeReward
+    (Gymnasium's) does, once per rollout: the statistics take in the rollout's sums, then divide all its
+    rewards.
 
-    The discounted sum runs on across episode ends, as in CleanRL's NormalizeReward (Gymnasium's zeroes
-    it only at a terminal step, before adding that step's reward, so each episode's tail carries into the
-    next). It then has the scale of the discounted return the critic regresses, wherever in an episode
-    the reward comes: an episodic reward's spike G is followed by gamma*G, gamma^2*G, ..., the mirror of
-    the value targets gamma^k*G before it. Cut at every episode's end (as this scaler did until the
-    parity study, docs/parity.md), it saw only the bare spike: its divisor was smaller by a factor that
-    grows with the episode's length (about 3 for 100-step episodes, 6 for 1,000, at gamma = 0.99), the
-    scaled reward as much larger, and ppo.py stalled near 200 on episodic Hopper while CleanRL's climbed.
+    The discounted sum is CleanRL's: sum <- gamma * sum * (1 - terminated) + r. It is cut only at a
+    terminal step, before that step's reward is added, so each episode's tail (gamma * G, gamma^2 * G,
+    ... after an episodic spike G) runs into the next episode, and a time-limit truncation cuts nothing.
+    The sum then has the scale of the discounted return the critic regresses, wherever in an episode the
+    reward comes. Cut after every episode's end (as this scaler did until the parity study,
+    docs/parity.md), it saw only the bare spike: its divisor was 1.4 to 6 times too small (episodes of
+    20 to 1,000 steps; tests/test_ppo.py checks the divisor against Gymnasium's wrapper), the scaled
+    reward as much larger, and ppo.py stalled near 200 on episodic Hopper while CleanRL's climbed.
 
     An episodic reward is one spike of the size of a whole episode's return (hundreds to thousands),
     which would swamp the value loss unscaled; one global divisor keeps the ranking of episodes. Unlike
@@ -266,11 +267,12 @@ class ReturnScaler:
         self.discounted_sum = np.zeros((num_seeds, num_envs))
         self.gamma = gamma
 
-    def __call__(self, rewards: np.ndarray) -> np.ndarray:
-        """Scale a (steps, S, envs) rollout of rewards, each seed by its own statistics."""
+    def __call__(self, rewards: np.ndarray, terminations: np.ndarray) -> np.ndarray:
+        """Scale a (steps, S, envs) rollout of rewards, each seed by its own statistics; terminations[t]
+        marks a terminal step t (not a truncation)."""
         sums = np.zeros_like(rewards)
         for step in range(len(rewards)):
-            self.discounted_sum = self.discounted_sum * self.gamma + rewards[step]
+            self.discounted_sum = self.discounted_sum * self.gamma * (1 - terminations[step]) + rewards[step]
             sums[step] = self.discounted_sum
         self.return_rms.update(sums.transpose(1, 0, 2).reshape(sums.shape[1], -1))
         return rewards / np.sqrt(self.return_rms.var + 1e-8)[:, None]
@@ -654,6 +656,7 @@ def main() -> None:
     actions_buf = np.zeros((*rollout_shape, act_dim), dtype=np.float32)
     rewards_buf = np.zeros(rollout_shape)
     dones_buf = np.zeros(rollout_shape, dtype=bool)
+    terminations_buf = np.zeros(rollout_shape, dtype=bool)  # true ends only, for the reward scalers (as CleanRL's)
     # Steps whose value target bootstraps from the value of the episode's last observation.
     bootstrap_buf = np.zeros(rollout_shape, dtype=bool)
     final_obs_buf = np.zeros((*rollout_shape, obs_dim), dtype=np.float32)
@@ -723,6 +726,7 @@ def main() -> None:
                 np.clip(action, act_low, act_high).reshape(num_seeds * num_envs, act_dim))
             rewards_buf[step] = reward.reshape(num_seeds, num_envs)
             dones_buf[step] = (terminations | truncations).reshape(num_seeds, num_envs)
+            terminations_buf[step] = terminations.reshape(num_seeds, num_envs)
             raw_obs = raw_obs.reshape(num_seeds, num_envs, obs_dim)
             next_raw_obs_buf[step] = raw_obs
             obs_rms.update(raw_obs)
@@ -750,8 +754,8 @@ def main() -> None:
         rnd_inputs = rnd_input(seed_next_raw_obs, rnd_obs_rms)
         raw_bonus = rnd_bonus(rnd_predictor, rnd_target, rnd_inputs).numpy()
         raw_bonus = raw_bonus.reshape(num_seeds, args.num_steps, num_envs).transpose(1, 0, 2)
-        bonus = bonus_scaler(raw_bonus.astype(np.float64))
-        scaled_rewards = reward_scaler(rewards_buf) + args.rnd_coef * bonus  # Eq. (7), nu = 1
+        bonus = bonus_scaler(raw_bonus.astype(np.float64), terminations_buf)
+        scaled_rewards = reward_scaler(rewards_buf, terminations_buf) + args.rnd_coef * bonus  # Eq. (7), nu = 1
 
         # Values and log-probs of the whole rollout in one batch, from the networks that acted; each
         # seed's batch is its (steps x envs) transitions in time order.

@@ -20,7 +20,8 @@ Our variants are `ppo.py` with one change each, patched in at import (the agent 
 is):
 - `ppo`: the script as it is;
 - `ppo_cut_sum`: the reward scaler's discounted sum restarts after each episode's end, as ppo.py did
-  before this study (CleanRL's runs on; on the episodic task only);
+  before this study (CleanRL's is cut only at a terminal step, before its reward; episodic task only);
+- `ppo_never_cut`: the discounted sum is never cut, not even at a terminal step;
 - `ppo_clip10`: the scaled reward clipped to [-10, 10], as CleanRL's TransformReward does;
 - `ppo_per_step_stats`: the reward statistics take in each step before its reward is divided, as
   CleanRL's NormalizeReward does, instead of a rollout at a time;
@@ -50,7 +51,7 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
-VARIANTS = ("ppo", "ppo_cut_sum", "ppo_clip10", "ppo_per_step_stats", "ppo_torch_sampling")
+VARIANTS = ("ppo", "ppo_cut_sum", "ppo_never_cut", "ppo_clip10", "ppo_per_step_stats", "ppo_torch_sampling")
 CLEANRL = "cleanrl_ppo"
 
 
@@ -61,7 +62,7 @@ def patch_ppo(variant: str):
 
     scale = ppo.ReturnScaler.__call__
     if variant == "ppo_cut_sum":
-        def cut_at_episode_ends(self, rewards):
+        def cut_at_episode_ends(self, rewards, terminations):
             # ppo.py before the parity study: the discounted sum restarts after each episode's end. On the
             # episodic task a reward comes only at an episode's last step, so "after a non-zero reward" is
             # "after an episode's end" there.
@@ -73,13 +74,15 @@ def patch_ppo(variant: str):
             self.return_rms.update(sums.transpose(1, 0, 2).reshape(sums.shape[1], -1))
             return rewards / np.sqrt(self.return_rms.var + 1e-8)[:, None]
         ppo.ReturnScaler.__call__ = cut_at_episode_ends
+    elif variant == "ppo_never_cut":
+        ppo.ReturnScaler.__call__ = lambda self, rewards, terminations: scale(self, rewards, np.zeros_like(terminations))
     elif variant == "ppo_clip10":
-        ppo.ReturnScaler.__call__ = lambda self, rewards: np.clip(scale(self, rewards), -10, 10)
+        ppo.ReturnScaler.__call__ = lambda self, rewards, terminations: np.clip(scale(self, rewards, terminations), -10, 10)
     elif variant == "ppo_per_step_stats":
-        def per_step(self, rewards):
+        def per_step(self, rewards, terminations):
             scaled = np.zeros_like(rewards)
             for step in range(len(rewards)):
-                self.discounted_sum = self.discounted_sum * self.gamma + rewards[step]
+                self.discounted_sum = self.discounted_sum * self.gamma * (1 - terminations[step]) + rewards[step]
                 self.return_rms.update(self.discounted_sum)
                 scaled[step] = rewards[step] / np.sqrt(self.return_rms.var + 1e-8)[:, None]
             return scaled

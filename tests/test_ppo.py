@@ -152,3 +152,39 @@ def test_a_task_with_missing_dependencies_is_a_one_line_error(tmp_path, monkeypa
                            monkeypatch, capsys)
     finally:
         del gym.registry["NeedsMissingPackage-v0"]
+
+
+@pytest.mark.parametrize("length", [20, 100, 1000])
+def test_reward_scale_on_an_episodic_stream_matches_gymnasiums_normalize_reward(length):
+    """CleanRL scales rewards with Gymnasium's NormalizeReward; on an episodic stream (the episode's sum
+    at its last step, nothing elsewhere) ReturnScaler must divide by the same running std (it takes in a
+    rollout at a time, the wrapper a step: hence 5%), as it did not when its discounted sum was cut after
+    each episode's end."""
+    rewards = np.zeros(40_000)
+    rewards[length - 1::length] = 2.0 * length  # 2 per step, paid at the end
+    scaler = ppo.ReturnScaler(num_seeds=1, num_envs=1, gamma=0.99)
+    terminations = rewards != 0  # each episode ends in termination (CleanRL's sum is cut only there)
+    for start in range(0, len(rewards), 2048):  # rollouts of 2048 steps
+        ours = scaler(rewards[start:start + 2048, None, None], terminations[start:start + 2048, None, None])
+    divisor = np.sqrt(scaler.return_rms.var[0] + 1e-8)
+
+    class Stream(gym.Env):
+        observation_space = gym.spaces.Box(-1, 1, (1,))
+        action_space = gym.spaces.Box(-1, 1, (1,))
+        t = 0
+
+        def reset(self, seed=None, options=None):
+            return np.zeros(1, np.float32), {}
+
+        def step(self, action):
+            self.t += 1
+            return np.zeros(1, np.float32), rewards[self.t - 1], self.t % length == 0, False, {}
+
+    reference = gym.wrappers.NormalizeReward(Stream(), gamma=0.99)
+    reference.reset()
+    for _ in range(len(rewards)):
+        _, _, terminated, _, _ = reference.step(np.zeros(1))
+        if terminated:
+            reference.reset()
+    assert divisor == pytest.approx(np.sqrt(reference.return_rms.var + 1e-8), rel=0.05)
+    assert ours.max() == pytest.approx(2.0 * length / divisor)

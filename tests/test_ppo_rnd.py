@@ -54,16 +54,17 @@ def test_update_proportion_limits_the_samples_each_step_trains_on():
 
 
 def test_bonus_normalisation_on_a_hand_made_stream():
-    """The bonus is divided by the running std of its discounted sum, which runs on across episode ends
-    (CleanRL's NormalizeReward); no mean is subtracted."""
+    """The bonus is divided by the running std of its discounted sum, CleanRL's: cut only at a terminal
+    step, before its reward is added; no mean is subtracted."""
     scaler = ppo_rnd.ReturnScaler(num_seeds=1, num_envs=1, gamma=0.5)
     bonus = np.full((4, 1, 1), 2.0)
-    sums = np.array([2.0, 3.0, 3.5, 3.75])  # 2, 2*0.5+2, ...: an episode end in between does not cut it
+    terminations = np.array([False, False, True, False]).reshape(4, 1, 1)
+    sums = np.array([2.0, 3.0, 2.0, 3.0])  # 2, 2*0.5+2, cut before the terminal step's 2, then 2*0.5+2
     # the statistics start from variance 1 with weight 1e-4, as Gymnasium's do
     count = 1e-4 + 4
     var = (1e-4 * 1.0 + 4 * sums.var() + sums.mean() ** 2 * 1e-4 * 4 / count) / count
-    np.testing.assert_allclose(scaler(bonus), bonus / np.sqrt(var + 1e-8))
-    assert np.all(scaler(bonus) > 0)  # no mean subtraction: a positive bonus stays positive
+    np.testing.assert_allclose(scaler(bonus, terminations), bonus / np.sqrt(var + 1e-8))
+    assert np.all(scaler(bonus, terminations) > 0)  # no mean subtraction: a positive bonus stays positive
 
 
 def test_end_to_end_writes_every_tag(tmp_path, monkeypatch):
