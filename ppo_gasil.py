@@ -249,9 +249,10 @@ class ReturnScaler:
     ... after an episodic spike G) runs into the next episode, and a time-limit truncation cuts nothing.
     The sum then has the scale of the discounted return the critic regresses, wherever in an episode the
     reward comes. Cut after every episode's end (as this scaler did until the parity study,
-    docs/parity.md), it saw only the bare spike: its divisor was 1.4 to 6 times too small (episodes of
-    20 to 1,000 steps; tests/test_ppo.py checks the divisor against Gymnasium's wrapper), the scaled
-    reward as much larger, and ppo.py stalled near 200 on episodic Hopper while CleanRL's climbed.
+    docs/parity.md), it saw only the bare spike, and the scaled spike grew as sqrt(episode length): 10
+    at 100 steps, 32 at 1,000, where CleanRL's stays at 4 to 5 (`python scripts/parity.py scale`); ppo.py
+    then stalled near 200 on episodic Hopper while CleanRL's climbed. tests/test_ppo.py checks the
+    divisor against Gymnasium's wrapper.
 
     An episodic reward is one spike of the size of a whole episode's return (hundreds to thousands),
     which would swamp the value loss unscaled; one global divisor keeps the ranking of episodes. Unlike

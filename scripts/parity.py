@@ -5,6 +5,7 @@
     python scripts/parity.py run ... --dense --envs Hopper-v5                    # the dense task
     python scripts/parity.py run ... --variants ppo ppo_clip10 --no-cleanrl      # our ablations only
     python scripts/parity.py table ~/parity --out docs/parity_table.md           # the tables
+    python scripts/parity.py scale                                                # what each reward scaler pays
     python scripts/records.py ~/parity --out results/parity                       # compact records, to commit
     python scripts/parity.py table results/parity                                 # the tables from them
 
@@ -40,6 +41,7 @@ detectable).
 """
 
 import argparse
+import importlib
 import os
 import runpy
 import subprocess
@@ -202,6 +204,44 @@ def table(folders: list[Path]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def scale_table() -> str:
+    """The scaled episodic reward (the spike G/std at an episode's end) that each scaler pays, on streams
+    of episodes of one length each, with 2 reward per step paid at the end, after 40,000 steps."""
+    import gymnasium as gym
+
+    lines = ["| episode length | Gymnasium's NormalizeReward (CleanRL; it then clips at 10) | ppo.py | ppo_cut_sum | "
+             "ppo_never_cut |", "|---|---|---|---|---|"]
+    for length in (20, 50, 100, 300, 1000):
+        rewards = np.zeros(40_000)
+        rewards[length - 1::length] = 2.0 * length
+        terminations = rewards != 0
+
+        class Stream(gym.Env):
+            observation_space = action_space = gym.spaces.Box(-1, 1, (1,))
+            t = 0
+
+            def reset(self, seed=None, options=None):
+                return np.zeros(1, np.float32), {}
+
+            def step(self, action):
+                self.t += 1
+                return np.zeros(1, np.float32), rewards[self.t - 1], bool(terminations[self.t - 1]), False, {}
+
+        wrapper = gym.wrappers.NormalizeReward(Stream(), gamma=0.99)
+        wrapper.reset()
+        for _ in range(len(rewards)):
+            wrapper.step(np.zeros(1))
+        row = [f"{2.0 * length / np.sqrt(wrapper.return_rms.var + 1e-8):.1f}"]
+        for variant in ("ppo", "ppo_cut_sum", "ppo_never_cut"):
+            scaler = patch_ppo(variant).ReturnScaler(num_seeds=1, num_envs=1, gamma=0.99)
+            for start in range(0, len(rewards), 2048):
+                scaled = scaler(rewards[start:start + 2048, None, None], terminations[start:start + 2048, None, None])
+            row.append(f"{scaled.max():.1f}")
+            importlib.reload(sys.modules["ppo"])  # undo the variant's patch
+        lines.append(f"| {length} | " + " | ".join(row) + " |")
+    return "\n".join(lines) + "\n"
+
+
 def main() -> None:
     if len(sys.argv) > 1 and sys.argv[1] == "_ours":  # one of our runs: `_ours VARIANT -- ppo.py flags`
         module = patch_ppo(sys.argv[2])
@@ -225,11 +265,15 @@ def main() -> None:
     run.add_argument("--dense", action="store_true", help="the dense task instead of the episodic one")
     run.add_argument("--workers", type=int, default=2)
     run.add_argument("--out", type=Path, required=True)
+    commands.add_parser("scale", help="the scaled episodic reward each reward scaler pays, by episode length")
     tab = commands.add_parser("table", help="tabulate the finished runs")
     tab.add_argument("folders", nargs="+", type=Path)
     tab.add_argument("--out", type=Path, help="also write the table to this file")
     args = parser.parse_args()
 
+    if args.command == "scale":
+        print(scale_table(), end="")
+        return
     if args.command == "table":
         if missing := [str(f) for f in args.folders if not f.is_dir()]:
             parser.error(f"no such folder: {' '.join(missing)}")
