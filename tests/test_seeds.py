@@ -96,6 +96,9 @@ def test_each_seed_writes_its_own_run_directory_with_its_own_seed(tmp_path, monk
         checkpoint = checkpoint_of(tmp_path, seed)
         assert checkpoint["seed"] == seed and checkpoint["global_step"] == 1024
         assert sorted(checkpoint["run_names"]) == sorted(path.name for path in tmp_path.iterdir())
+    evaluated = subprocess.run([sys.executable, str(REPO / "scripts" / "evaluate.py"), str(run_dir_of(tmp_path, 5)),
+                                "--episodes", "2"], capture_output=True, text=True, timeout=300)
+    assert evaluated.returncode == 0 and "(ppo, Hopper-v5, step 1024), 2 deterministic episodes" in evaluated.stdout
 
 
 def test_a_killed_pair_of_seeds_resumes_from_either_seeds_directory(tmp_path, monkeypatch):
