@@ -221,14 +221,14 @@ class RunningMeanStd:
     def update(self, batch: np.ndarray) -> None:
         total = self.count + batch.shape[1]
         new_mean = self.mean + (batch.mean(1) - self.mean) * (batch.shape[1] / total)
-        deviations = (batch - np.expand_dims(self.mean, 1)) * (batch - np.expand_dims(new_mean, 1))
+        deviations = (batch - self.mean[:, None]) * (batch - new_mean[:, None])
         self.var = (self.var * self.count + deviations.sum(1)) / total
         self.mean, self.count = new_mean, total
 
     def normalize(self, x: np.ndarray, clip: float, rows: slice = slice(None)) -> np.ndarray:
         """Whiten x, of shape (S, batch, *shape), by each seed's statistics and clip it to [-clip, clip],
         as float32 network input; with rows, x holds only those seeds' batches."""
-        mean, var = np.expand_dims(self.mean[rows], 1), np.expand_dims(self.var[rows], 1)
+        mean, var = self.mean[rows][:, None], self.var[rows][:, None]
         return np.clip((x - mean) / np.sqrt(var + 1e-8), -clip, clip).astype(np.float32)
 
     def state_dict(self, seed_index: int) -> dict:
@@ -397,7 +397,9 @@ def sample_action(actor: list[np.ndarray], obs: np.ndarray, rngs: list[np.random
     w1, b1, w2, b2, w3, b3, logstd = actor
     hidden = np.tanh(np.tanh(obs @ w1.transpose(0, 2, 1) + b1[:, None]) @ w2.transpose(0, 2, 1) + b2[:, None])
     mean = hidden @ w3.transpose(0, 2, 1) + b3[:, None]
-    noise = np.stack([rng.standard_normal(mean.shape[1:], dtype=np.float32) for rng in rngs])
+    noise = np.empty(mean.shape, dtype=np.float32)
+    for seed_noise, rng in zip(noise, rngs):
+        rng.standard_normal(dtype=np.float32, out=seed_noise)
     return mean + np.exp(logstd)[:, None] * noise
 
 
@@ -783,19 +785,21 @@ def main() -> None:
         # Optimise the clipped surrogate (PPO paper's Eq. 7) and the clipped value loss; each seed's loss
         # is its own mean over its own minibatch, and their sum gives each seed its own gradient.
         each_seed = torch.arange(num_seeds).unsqueeze(1)  # indexes (S, batch) with perm
-        updating = torch.ones(num_seeds, dtype=torch.bool)  # False once a seed's target-KL stop is hit
-        clipped_fraction, minibatches_done = torch.zeros(num_seeds), torch.zeros(num_seeds)
-        logged = {}  # each seed's figures of its last minibatch, as CleanRL logs them
+        updating, all_updating = torch.ones(num_seeds, dtype=torch.bool), True  # False once a seed's target-KL stop is hit
+        clipped_fraction, epochs_done = torch.zeros(num_seeds), torch.zeros(num_seeds)
+        logged = {}  # each seed's figures of the last minibatch it trained on, as CleanRL logs them
         for _ in range(args.update_epochs):
             # Shuffle once per epoch; the minibatches are then contiguous slices (views, no copies).
             perm = torch.stack([torch.randperm(batch_size, generator=generator) for generator in generators])
             e_obs, e_actions, e_logprobs = b_obs[each_seed, perm], b_actions[each_seed, perm], b_logprobs[each_seed, perm]
             e_advantages, e_returns, e_values = (b_advantages[each_seed, perm], b_returns[each_seed, perm],
                                                  b_values[each_seed, perm])
+            ratios = []  # detached, for the clip fraction, counted once per epoch
             for start in range(0, batch_size, minibatch_size):
                 mb = slice(start, start + minibatch_size)
                 logratio = agent.log_prob(e_obs[:, mb], e_actions[:, mb]) - e_logprobs[:, mb]
                 ratio = logratio.exp()
+                ratios.append(ratio.detach())
 
                 mb_advantages = e_advantages[:, mb]
                 if args.norm_adv:
@@ -817,25 +821,27 @@ def main() -> None:
                 flat_grad.zero_()
                 loss.sum().backward()
                 clip_grad_norms(flat_grad, args.max_grad_norm)
-                for seed_param, seed_updating in zip(seed_params, updating.tolist()):
-                    seed_param.grad = seed_param.grad if seed_updating else None  # Adam skips a stopped seed
+                if not all_updating:  # Adam skips a seed whose target-KL stop was hit
+                    for seed_param, seed_updating in zip(seed_params, updating.tolist()):
+                        seed_param.grad = seed_param.grad if seed_updating else None
                 optimizer.step()
-                for seed_param, grad_row in zip(seed_params, flat_grad):
-                    seed_param.grad = grad_row
+                if not all_updating:
+                    for seed_param, grad_row in zip(seed_params, flat_grad):
+                        seed_param.grad = grad_row
 
-                with torch.no_grad():
-                    clipped_fraction += ((ratio - 1.0).abs() > args.clip_coef).float().mean(1) * updating
-                    minibatches_done += updating
-                    approx_kl = ((ratio - 1) - logratio).mean(1)  # http://joschu.net/blog/kl-approx.html
-                    for name, value in (("policy_loss", pg_loss), ("value_loss", v_loss), ("entropy", entropy),
-                                        ("approx_kl", approx_kl)):
-                        logged[name] = torch.where(updating, value.detach(), logged.get(name, value.detach()))
-
-            if args.target_kl is not None:  # of the epoch's last minibatch, as CleanRL checks it
+            with torch.no_grad():  # of the epoch's last minibatch, as CleanRL logs and checks it
+                approx_kl = ((ratio - 1) - logratio).mean(1)  # http://joschu.net/blog/kl-approx.html
+                for name, value in (("policy_loss", pg_loss), ("value_loss", v_loss), ("entropy", entropy),
+                                    ("approx_kl", approx_kl)):
+                    logged[name] = torch.where(updating, value.detach(), logged.get(name, value.detach()))
+                clipped_fraction += ((torch.cat(ratios, 1) - 1.0).abs() > args.clip_coef).float().mean(1) * updating
+                epochs_done += updating
+            if args.target_kl is not None:
                 updating &= logged["approx_kl"] <= args.target_kl
+                all_updating = bool(updating.all())
                 if not updating.any():
                     break
-        clipfrac = clipped_fraction / minibatches_done
+        clipfrac = clipped_fraction / epochs_done
 
         check_finite("loss", [logged["policy_loss"].numpy(), logged["value_loss"].numpy()], global_step)
         check_finite("parameters", [p.detach().numpy() for p in seed_params], global_step)
