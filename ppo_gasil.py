@@ -388,9 +388,12 @@ class Agent(nn.Module):
         return (self.actor_logstd + 0.5 + LOG_SQRT_2PI).sum(-1)
 
     def numpy_actor(self) -> list[np.ndarray]:
-        """The actor's parameters as numpy arrays that share the tensors' memory (no copy)."""
-        params = [p for layer in zip(self.actor_mean.weights, self.actor_mean.biases) for p in layer]
-        return [p.detach().numpy() for p in params] + [self.actor_logstd.detach().numpy()]
+        """The actor's parameters as numpy arrays for the rollout: each weight transposed to (S, in, out)
+        and copied contiguous (numpy's stacked matmul is slow on strided operands), biases (S, 1, out)."""
+        actor = []
+        for weight, bias in zip(self.actor_mean.weights, self.actor_mean.biases):
+            actor += [np.ascontiguousarray(weight.detach().numpy().transpose(0, 2, 1)), bias.detach().numpy()[:, None]]
+        return actor + [self.actor_logstd.detach().numpy()[:, None]]
 
 
 def flatten_parameters(module: nn.Module) -> tuple[list[nn.Parameter], torch.Tensor]:
@@ -444,12 +447,11 @@ def sample_action(actor: list[np.ndarray], obs: np.ndarray, rngs: list[np.random
     """Draw a ~ N(mean(obs), std) with the numpy copy of the actors (the rollout's hot path): obs is
     (S, envs, obs_dim), and seed k's noise comes from rngs[k]."""
     w1, b1, w2, b2, w3, b3, logstd = actor
-    hidden = np.tanh(np.tanh(obs @ w1.transpose(0, 2, 1) + b1[:, None]) @ w2.transpose(0, 2, 1) + b2[:, None])
-    mean = hidden @ w3.transpose(0, 2, 1) + b3[:, None]
+    mean = np.tanh(np.tanh(obs @ w1 + b1) @ w2 + b2) @ w3 + b3
     noise = np.empty(mean.shape, dtype=np.float32)
     for seed_noise, rng in zip(noise, rngs):
         rng.standard_normal(dtype=np.float32, out=seed_noise)
-    return mean + np.exp(logstd)[:, None] * noise
+    return mean + np.exp(logstd) * noise
 
 
 def seed_major(rollout: np.ndarray) -> np.ndarray:

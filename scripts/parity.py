@@ -92,9 +92,8 @@ def patch_ppo(variant: str):
     elif variant == "ppo_torch_sampling":
         def torch_sample(actor, obs, rngs):
             w1, b1, w2, b2, w3, b3, logstd = map(torch.from_numpy, actor)
-            hidden = torch.tanh(torch.tanh(torch.from_numpy(obs) @ w1.mT + b1[:, None]) @ w2.mT + b2[:, None])
-            mean = hidden @ w3.mT + b3[:, None]
-            return torch.normal(mean, torch.exp(logstd)[:, None].expand_as(mean)).numpy()
+            mean = torch.tanh(torch.tanh(torch.from_numpy(obs) @ w1 + b1) @ w2 + b2) @ w3 + b3
+            return torch.normal(mean, torch.exp(logstd).expand_as(mean)).numpy()
         ppo.sample_action = torch_sample
     elif variant != "ppo":
         sys.exit(f"error: unknown variant {variant!r}; choose from {', '.join(VARIANTS)}")
