@@ -31,7 +31,8 @@ is):
 Each CleanRL (env, seed) is one subprocess in OUT/cleanrl_ppo/{env}/seed{S}/; each of our (variant,
 env) is one subprocess that trains all the seeds side by side (--num-seeds), in
 OUT/{variant}/{env}/seeds{A-B}/. Each has its console log; a run that exits 0 leaves a `done` file
-there and a restarted call skips it. `table` reads every finished run's `charts/episodic_return` (runs
+there and a restarted call skips it; one of ours that was stopped goes on from its checkpoint (--resume), a
+stopped CleanRL run starts again. `table` reads every finished run's `charts/episodic_return` (runs
 without their `done` file are left out), takes each seed's final return (the mean over the episodes
 that end in its last 10% of steps, as scripts/plot.py does; or the compact records of them that
 scripts/records.py makes), and tabulates per (task, variant) the
@@ -156,9 +157,13 @@ def run_job(job_dir: Path, command: list[str]) -> str:
     if (job_dir / "done").exists():
         return f"skip  {job_dir}"
     job_dir.mkdir(parents=True, exist_ok=True)
-    for stale in (job_dir / "runs").glob("*"):  # an interrupted run starts again: set its events aside
-        stale.rename(job_dir / f"incomplete_{stale.name}")
-    with open(job_dir / "log.txt", "w") as log:
+    checkpoint = next((job_dir / "runs").glob("*/checkpoint.pt"), None)
+    if checkpoint and "_ours" in command:  # one of ours was stopped: it goes on from its checkpoint
+        command = command[:command.index("--") + 1] + ["--resume", str(checkpoint.parent)]
+    else:  # an interrupted CleanRL run (it has no checkpoint) starts again: set its events aside
+        for stale in (job_dir / "runs").glob("*"):
+            stale.rename(job_dir / f"incomplete_{stale.name}")
+    with open(job_dir / "log.txt", "a") as log:
         code = subprocess.run(command, cwd=job_dir, stdout=log, stderr=subprocess.STDOUT,
                               env={**os.environ, "OMP_NUM_THREADS": "1"}).returncode
     if code == 0:
