@@ -6,10 +6,12 @@ The reward is the interpolation of Eq. (7) of the paper,
 
 with the imitation bonus r_im = -log D(s, a) of GASIL (Sec. 3.2; D, the top-k buffer and its training
 as in ppo_gasil.py) and the exploration bonus r_exp = ||f^(s') - f(s')||^2 of RND (Sec. 3.3; as in
-ppo_rnd.py). nu is a function of the global step, set by --schedule (Sec. 4):
+ppo_rnd.py). nu is set by --schedule (Sec. 4):
   - interval:  a square wave of period T (--period, 1e6) and duty cycle d (--duty, 0.25): nu = 1 for the
                first d*T steps of each period, 0 for the rest (Fig. 1);
   - first_exp: nu = 1 for the first --explore-steps (3e5) steps, then 0 (Fig. 2);
+  - adaptive:  not in the paper (its future work, Sec. 6): each seed switches stage when the current
+               stage's signal stalls for --stall-window steps (see AdaptiveNu);
   - direct:    the Sec. 5.4 ablation, no stages: r = alpha*r_im + (1 - alpha)*r_ext + beta*r_exp.
 In the exploration stage (nu = 1) imitation has no effect at all; in the self-imitation stage (nu = 0)
 the reward is r_im alone. The buffer is ranked by the external return only (Sec. 4). --explore-mode
@@ -27,10 +29,16 @@ Choices where the paper is silent, each said again at its line:
     and the predictor, which is what the random stage is for;
   - the default run is 3e6 steps: three periods of the interval schedule, so its curve shows the
     repeated drops and recoveries of Fig. 3.
-The PPO core is ppo.py's, word for word, but for the mask of random mode (ppo.py's docstring says
-where it differs from CleanRL's, how it is made fast, and how --num-seeds trains S seeds side by side:
-here each seed also has its own top-k buffer, discriminator, RND target and predictor, and nu). The hyper-parameters are
-ppo.py's (the paper's Table 2 is not available); GASIL's alpha is not used by EE (Sec. 5.1).
+The file reads top to bottom: the arguments, the env factory, the PPO core, RND's pieces, GASIL's
+pieces, EE's nu schedule and Eq. (7), then the loop (rollout -> bonuses -> reward -> GAE -> clipped-
+surrogate updates -> predictor update); the run plumbing (argument checks, run directories, logging,
+checkpoints and resume) is fenced off at the end of the file, below the loop. The PPO core is
+ppo.py's, word for word, the advantage and update blocks of the loop included (tests/test_consistency.py
+checks it); random mode only chooses the transitions the update trains on. ppo.py's docstring says
+where the core differs from CleanRL's, how it is made fast, and how --num-seeds trains S seeds side by
+side: here each seed also has its own top-k buffer, discriminator, RND target and predictor, and nu.
+The hyper-parameters are ppo.py's (the paper's Table 2 is not available); GASIL's alpha is not used by
+EE (Sec. 5.1).
 """
 import difflib
 import os
@@ -42,6 +50,7 @@ import sys
 import time
 import warnings
 from collections import deque
+from contextlib import contextmanager
 from dataclasses import dataclass
 from functools import partial
 from typing import Literal
@@ -119,14 +128,17 @@ class Args:
     """stop an update's epochs early once the approximate KL exceeds this"""
 
     # EE arguments (Sec. 4, 5.3, 5.4)
-    schedule: Literal["interval", "first_exp", "direct"] = "interval"
-    """how nu is set: a square wave, exploration first, or the direct-mixing ablation (no stages)"""
+    schedule: Literal["interval", "first_exp", "adaptive", "direct"] = "interval"
+    """how nu is set: a square wave, exploration first, from what each seed observes (adaptive), or the
+    direct-mixing ablation (no stages)"""
     period: int = 1_000_000
     """interval: the square wave's period T in steps"""
     duty: float = 0.25
     """interval: the duty cycle d, the fraction of each period spent exploring (nu = 1)"""
     explore_steps: int = 300_000
     """first_exp: the steps spent exploring before self-imitation for the rest of the run"""
+    stall_window: int = 100_000
+    """adaptive: a stage hands over to the other once its signal has not risen for this many steps"""
     explore_mode: Literal["rnd", "none", "random"] = "rnd"
     """the exploration stage: r_ext + r_exp (rnd), r_ext alone (none), or uniformly random actions (random)"""
     direct_alpha: float = 0.8
@@ -158,57 +170,7 @@ class Args:
     a regression batches well, and PPO's 64-sample minibatches would slow every iteration"""
 
 
-
-def check_args(args: Args) -> None:
-    """Stop with a one-line error naming the first bad value, before anything is built."""
-    for flag in ("total_timesteps", "num_envs", "num_steps", "num_minibatches", "update_epochs",
-                 "torch_threads", "save_every", "learning_rate", "clip_coef", "max_grad_norm", "num_seeds",
-                 "buffer_size", "disc_lr", "disc_epochs", "disc_num_minibatches",
-                 "rnd_lr", "rnd_output_dim", "rnd_num_minibatches", "period"):
-        if not getattr(args, flag) > 0:
-            sys.exit(f"error: --{flag.replace('_', '-')} must be > 0, got {getattr(args, flag)}")
-    for flag in ("ent_coef", "vf_coef", "rnd_coef", "beta", "explore_steps"):
-        if not getattr(args, flag) >= 0:
-            sys.exit(f"error: --{flag.replace('_', '-')} must be >= 0, got {getattr(args, flag)}")
-    if args.seed < 0:
-        sys.exit(f"error: --seed must be >= 0, got {args.seed}")
-    if args.track and args.num_seeds > 1:
-        sys.exit(f"error: --track logs one W&B run per process; it needs --num-seeds 1, got {args.num_seeds}")
-    if not args.exp_name or "/" in args.exp_name:
-        sys.exit(f"error: --exp-name {args.exp_name!r} must be a non-empty name without '/'")
-    if not 0 < args.gamma <= 1:
-        sys.exit(f"error: --gamma must be in (0, 1], got {args.gamma}")
-    if not 0 <= args.gae_lambda <= 1:
-        sys.exit(f"error: --gae-lambda must be in [0, 1], got {args.gae_lambda}")
-    if args.target_kl is not None and not args.target_kl > 0:
-        sys.exit(f"error: --target-kl must be > 0, got {args.target_kl}")
-    for flag in ("duty", "direct_alpha"):
-        if not 0 <= getattr(args, flag) <= 1:
-            sys.exit(f"error: --{flag.replace('_', '-')} must be in [0, 1], got {getattr(args, flag)}")
-    if not 0 < args.update_proportion <= 1:
-        sys.exit(f"error: --update-proportion must be in (0, 1], got {args.update_proportion}")
-    if args.schedule == "direct" and args.explore_mode != "rnd":
-        sys.exit(f"error: --explore-mode {args.explore_mode} needs an exploration stage; the direct schedule "
-                 "has none (use --schedule interval or first_exp)")
-    batch_size = args.num_envs * args.num_steps
-    if args.rnd_num_minibatches > batch_size:
-        sys.exit(f"error: --rnd-num-minibatches {args.rnd_num_minibatches} is more than the batch "
-                 f"(--num-envs x --num-steps = {batch_size})")
-    if args.disc_num_minibatches > batch_size:
-        sys.exit(f"error: --disc-num-minibatches {args.disc_num_minibatches} is more than the batch "
-                 f"(--num-envs x --num-steps = {batch_size})")
-    if batch_size % args.num_minibatches:
-        sys.exit(f"error: the batch (--num-envs x --num-steps = {batch_size}) is not divisible by "
-                 f"--num-minibatches {args.num_minibatches}")
-    if args.total_timesteps < batch_size:
-        sys.exit(f"error: --total-timesteps {args.total_timesteps} is less than one rollout "
-                 f"(--num-envs x --num-steps = {batch_size})")
-    if args.env not in gym.registry:
-        close = difflib.get_close_matches(args.env, list(gym.registry), n=3, cutoff=0.6)
-        hint = f"; did you mean {' or '.join(close)}?" if close else "; see gymnasium.registry for ids"
-        sys.exit(f"error: unknown --env {args.env!r}{hint}")
-
-
+# ======== Environments ============================================================================
 def make_env(env_id: str, episodic: bool):
     def thunk():
         env = gym.make(env_id)
@@ -221,17 +183,22 @@ def make_env(env_id: str, episodic: bool):
     return thunk
 
 
-def check_spaces(envs: gym.vector.VectorEnv, env_id: str) -> None:
-    """This agent is for continuous control: a flat Box observation and a Box action."""
-    obs_space, act_space = envs.single_observation_space, envs.single_action_space
-    if not isinstance(act_space, gym.spaces.Box):
-        sys.exit(f"error: --env {env_id} has a {type(act_space).__name__} action space; only Box "
-                 "(continuous) actions are supported")
-    if not (isinstance(obs_space, gym.spaces.Box) and len(obs_space.shape) == 1):
-        sys.exit(f"error: --env {env_id} has observation space {obs_space}; only flat Box "
-                 "observations are supported")
+def make_envs(env_id: str, episodic: bool, num_envs: int) -> gym.vector.SyncVectorEnv:
+    """All the seeds' envs in one vector env: env j of seed k is env k * (envs per seed) + j.
+
+    SAME_STEP autoreset: the step that ends an episode already returns the next episode's first
+    observation (the last one is in infos["final_obs"]), so no dummy cross-episode transition exists.
+    """
+    try:
+        envs = gym.vector.SyncVectorEnv([make_env(env_id, episodic) for _ in range(num_envs)],
+                                        autoreset_mode=gym.vector.AutoresetMode.SAME_STEP, copy=False)
+    except gym.error.Error as error:  # e.g. a registered task whose dependencies are not installed
+        sys.exit(f"error: --env {env_id} cannot be made: {str(error).splitlines()[0]}")
+    check_spaces(envs, env_id)
+    return envs
 
 
+# ======== The PPO core (the same words in every agent script) =====================================
 class RunningMeanStd:
     """Running mean and variance of one stream per seed, merged batch by batch (the batch form of
     Welford's update: the same statistics as Gymnasium's normalisation wrappers, in fewer numpy calls).
@@ -304,59 +271,6 @@ class ReturnScaler:
             sums[step] = self.discounted_sum
         self.return_rms.update(sums.transpose(1, 0, 2).reshape(sums.shape[1], -1))
         return rewards / np.sqrt(self.return_rms.var + 1e-8)[:, None]
-
-
-class TopKBuffer:
-    """GASIL's good-trajectory buffer B (Sec. 3.2): the k best complete episodes seen so far, ranked by
-    their external return R = sum_t r_ext (Sec. 4: never by a bonus), each stored as its (s, a) pairs.
-
-    A new episode enters a full buffer only if it beats the worst one held, which it replaces (among
-    episodes tied for worst, the oldest); so an episode that only ties the worst does not enter. Memory
-    is bounded by k x the longest episode.
-    """
-
-    def __init__(self, k: int):
-        self.k = k
-        self.episodes: list[tuple[float, np.ndarray, np.ndarray]] = []  # (return, obs, actions)
-        self.obs = self.actions = None  # all held pairs, concatenated for sampling
-
-    def offer(self, episode_return: float, obs: np.ndarray, actions: np.ndarray) -> bool:
-        if len(self.episodes) == self.k:
-            worst = min(range(self.k), key=lambda i: self.episodes[i][0])  # first minimum = oldest
-            if not episode_return > self.episodes[worst][0]:
-                return False
-            del self.episodes[worst]
-        self.episodes.append((float(episode_return), obs.astype(np.float32), actions.astype(np.float32)))
-        self.obs = np.concatenate([episode_obs for _, episode_obs, _ in self.episodes])
-        self.actions = np.concatenate([episode_actions for _, _, episode_actions in self.episodes])
-        return True
-
-    @property
-    def returns(self) -> list[float]:
-        return [episode_return for episode_return, _, _ in self.episodes]
-
-    def state_dict(self) -> dict:
-        return {"episodes": [(episode_return, torch.from_numpy(obs), torch.from_numpy(actions))
-                             for episode_return, obs, actions in self.episodes]}
-
-    def load_state_dict(self, state: dict) -> None:
-        self.episodes = []
-        for episode_return, obs, actions in state["episodes"]:  # oldest first, so ties still go as before
-            self.offer(episode_return, obs.numpy(), actions.numpy())
-
-
-def finished_episodes(unfinished: list, obs: np.ndarray, actions: np.ndarray, dones: np.ndarray):
-    """Cut one env's rollout (steps first) at its episode ends and yield (last step, obs, actions) of each
-    complete episode. `unfinished` holds the pieces of the episode that earlier rollouts left open: it is
-    stitched in front of this rollout's first episode, and this rollout's open tail is left in it."""
-    start = 0
-    for end in np.flatnonzero(dones) + 1:
-        unfinished.append((obs[start:end], actions[start:end]))
-        yield end - 1, np.concatenate([o for o, _ in unfinished]), np.concatenate([a for _, a in unfinished])
-        unfinished.clear()
-        start = end
-    if start < len(dones):
-        unfinished.append((obs[start:].copy(), actions[start:].copy()))  # the rollout buffers get reused
 
 
 def layer_init(layer: nn.Linear, generator: torch.Generator, std: float = np.sqrt(2), bias_const: float = 0.0) -> nn.Linear:
@@ -457,16 +371,6 @@ def flatten_parameters(module: nn.Module) -> tuple[list[nn.Parameter], torch.Ten
     return seed_params, grad
 
 
-def seed_rows(state: dict, seed_index: int) -> dict:
-    """One seed's rows of a state_dict whose tensors all have a leading seed axis: what a 1-seed run saves."""
-    return {name: tensor[seed_index:seed_index + 1].clone() for name, tensor in state.items()}
-
-
-def stacked_rows(states: list[dict]) -> dict:
-    """The seeds' state_dicts (seed_rows of each), stacked back along the seed axis."""
-    return {name: torch.cat([state[name] for state in states]) for name in states[0]}
-
-
 def clip_grad_norms(grad: torch.Tensor, max_norm: float) -> None:
     """Scale each seed's gradient (a row of the flat gradient) to a norm of at most max_norm, as
     nn.utils.clip_grad_norm_ does for one: per seed, never one norm over all the seeds."""
@@ -490,6 +394,40 @@ def seed_major(rollout: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(np.swapaxes(rollout, 0, 1).reshape(rollout.shape[1], -1, *rollout.shape[3:]))
 
 
+def truncation_bootstraps(terminations: np.ndarray, truncations: np.ndarray, episodic: bool) -> np.ndarray:
+    """Which finished episodes bootstrap their value target from V(last observation).
+
+    Dense task: a time-limit truncation cut the episode, it did not finish it, so the value of the last
+    observation is bootstrapped (Pardo et al. 2018, "Time Limits in RL"; CleanRL treats truncation as
+    termination). Episodic task: the time limit is part of the reward's definition (the sum is paid at
+    truncation and nothing after it), so truncation is a true end and bootstrapping would add a return
+    that the task never pays: there, truncation is termination.
+    """
+    if episodic:
+        return np.zeros_like(truncations)
+    return truncations & ~terminations
+
+
+def compute_advantages(rewards: np.ndarray, values: np.ndarray, next_value: np.ndarray, dones: np.ndarray,
+                       gamma: float, gae_lambda: float) -> np.ndarray:
+    """Generalised advantage estimation (Schulman et al. 2016) over a (steps, envs) rollout.
+
+    dones[t] marks that the episode ended at step t (the next observation starts a new one);
+    next_value is V of the observation that follows the rollout. Any axes after the first (seeds, envs)
+    are independent streams.
+    """
+    advantages = np.zeros_like(rewards)
+    last_gae = np.zeros(rewards.shape[1:])
+    for step in reversed(range(rewards.shape[0])):
+        following_value = next_value if step == rewards.shape[0] - 1 else values[step + 1]
+        nonterminal = 1.0 - dones[step]
+        delta = rewards[step] + gamma * following_value * nonterminal - values[step]
+        last_gae = delta + gamma * gae_lambda * nonterminal * last_gae
+        advantages[step] = last_gae
+    return advantages
+
+
+# ======== RND: the exploration bonus r_exp = ||f^(s') - f(s')||^2 (Sec. 3.3) ======================
 def rnd_network(obs_dim: int, output_dim: int, generators: list[torch.Generator]) -> SeedMLP:
     """The target f and the predictor f^ share this 2x64 ReLU shape (Sec. 5.1); each gets its own random
     init, per seed from that seed's generator."""
@@ -506,6 +444,19 @@ def rnd_bonus(predictor: nn.Module, target: nn.Module, inputs: torch.Tensor) -> 
     """r_exp = ||f^(s') - f(s')||^2 (paper Sec. 3.3), for a whole (S, batch) at once."""
     with torch.no_grad():
         return (predictor(inputs) - target(inputs)).pow(2).sum(-1)
+
+
+def exploration_bonus(rnd_predictor: SeedMLP, rnd_target: SeedMLP, rnd_obs_rms: RunningMeanStd,
+                      next_raw_obs: np.ndarray) -> tuple[np.ndarray, torch.Tensor]:
+    """The raw r_exp of a whole (steps, S, envs) rollout of s' in one batch, from the predictor as it was
+    while acting, and the predictor's inputs (its training data). RND's input statistics first take in
+    this rollout, so even the first rollout's input is whitened."""
+    steps, num_seeds, num_envs = next_raw_obs.shape[:3]
+    seed_next_raw_obs = seed_major(next_raw_obs)
+    rnd_obs_rms.update(seed_next_raw_obs)
+    inputs = rnd_input(seed_next_raw_obs, rnd_obs_rms)
+    raw_r_exp = rnd_bonus(rnd_predictor, rnd_target, inputs).numpy()
+    return raw_r_exp.reshape(num_seeds, steps, num_envs).transpose(1, 0, 2), inputs
 
 
 def train_predictor(predictor: nn.Module, target: nn.Module, optimizer: torch.optim.Optimizer, inputs: torch.Tensor,
@@ -530,6 +481,72 @@ def train_predictor(predictor: nn.Module, target: nn.Module, optimizer: torch.op
             optimizer.step()
             losses.append(loss.detach())
     return torch.stack(losses).mean(0).numpy()
+
+
+# ======== GASIL: the top-k buffer B, the discriminator D and the imitation bonus r_im = -log D(s, a) (Sec. 3.2) ====
+class TopKBuffer:
+    """GASIL's good-trajectory buffer B (Sec. 3.2): the k best complete episodes seen so far, ranked by
+    their external return R = sum_t r_ext (Sec. 4: never by a bonus), each stored as its (s, a) pairs.
+
+    A new episode enters a full buffer only if it beats the worst one held, which it replaces (among
+    episodes tied for worst, the oldest); so an episode that only ties the worst does not enter. Memory
+    is bounded by k x the longest episode.
+    """
+
+    def __init__(self, k: int):
+        self.k = k
+        self.episodes: list[tuple[float, np.ndarray, np.ndarray]] = []  # (return, obs, actions)
+        self.obs = self.actions = None  # all held pairs, concatenated for sampling
+
+    def offer(self, episode_return: float, obs: np.ndarray, actions: np.ndarray) -> bool:
+        if len(self.episodes) == self.k:
+            worst = min(range(self.k), key=lambda i: self.episodes[i][0])  # first minimum = oldest
+            if not episode_return > self.episodes[worst][0]:
+                return False
+            del self.episodes[worst]
+        self.episodes.append((float(episode_return), obs.astype(np.float32), actions.astype(np.float32)))
+        self.obs = np.concatenate([episode_obs for _, episode_obs, _ in self.episodes])
+        self.actions = np.concatenate([episode_actions for _, _, episode_actions in self.episodes])
+        return True
+
+    @property
+    def returns(self) -> list[float]:
+        return [episode_return for episode_return, _, _ in self.episodes]
+
+    def state_dict(self) -> dict:
+        return {"episodes": [(episode_return, torch.from_numpy(obs), torch.from_numpy(actions))
+                             for episode_return, obs, actions in self.episodes]}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.episodes = []
+        for episode_return, obs, actions in state["episodes"]:  # oldest first, so ties still go as before
+            self.offer(episode_return, obs.numpy(), actions.numpy())
+
+
+def finished_episodes(unfinished: list, obs: np.ndarray, actions: np.ndarray, dones: np.ndarray):
+    """Cut one env's rollout (steps first) at its episode ends and yield (last step, obs, actions) of each
+    complete episode. `unfinished` holds the pieces of the episode that earlier rollouts left open: it is
+    stitched in front of this rollout's first episode, and this rollout's open tail is left in it."""
+    start = 0
+    for end in np.flatnonzero(dones) + 1:
+        unfinished.append((obs[start:end], actions[start:end]))
+        yield end - 1, np.concatenate([o for o, _ in unfinished]), np.concatenate([a for _, a in unfinished])
+        unfinished.clear()
+        start = end
+    if start < len(dones):
+        unfinished.append((obs[start:].copy(), actions[start:].copy()))  # the rollout buffers get reused
+
+
+def fill_buffers(buffers: list[TopKBuffer], unfinished: list[list[list]], raw_obs: np.ndarray, env_actions: np.ndarray,
+                 dones: np.ndarray, episode_returns: np.ndarray) -> None:
+    """Offer each seed's buffer every episode that finished in this (steps, S, envs) rollout, with its
+    external return R (GASIL's order: the buffer takes them first, then D trains, then it gives r_im)."""
+    for seed_index, buffer in enumerate(buffers):
+        for env_idx in range(dones.shape[2]):
+            for last_step, episode_obs, episode_actions in finished_episodes(
+                    unfinished[seed_index][env_idx], raw_obs[:, seed_index, env_idx],
+                    env_actions[:, seed_index, env_idx], dones[:, seed_index, env_idx]):
+                buffer.offer(episode_returns[last_step, seed_index, env_idx], episode_obs, episode_actions)
 
 
 class Discriminator(nn.Module):
@@ -599,54 +616,572 @@ def train_discriminator(disc: Discriminator, optimizer: torch.optim.Optimizer, d
     return figures
 
 
-def exploration_weight(step: int, args: Args) -> float:
+def imitation_bonuses(disc: Discriminator, disc_optimizer: torch.optim.Optimizer, disc_params: list[nn.Parameter],
+                      disc_grad: torch.Tensor, buffers: list[TopKBuffer], raw_obs: np.ndarray, env_actions: np.ndarray,
+                      normalize, epochs: int, num_minibatches: int,
+                      generators: list[torch.Generator]) -> tuple[np.ndarray, np.ndarray]:
+    """Train each seed's D on its rollout's pairs against its buffer's, then give the raw r_im of the
+    (steps, S, envs) rollout (0 for a seed whose buffer is still empty), and D's figures (3, S)."""
+    steps, num_seeds, num_envs = raw_obs.shape[:3]
+    raw_r_im = np.zeros((steps, num_seeds, num_envs))
+    disc_figures = np.full((3, num_seeds), np.nan)
+    if any(buffer.episodes for buffer in buffers):
+        policy_obs = torch.from_numpy(normalize(seed_major(raw_obs)))
+        policy_actions = torch.from_numpy(seed_major(env_actions))
+        buffer_obs = [torch.from_numpy(normalize(buffer.obs[None], rows=slice(k, k + 1))[0]) if buffer.episodes
+                      else None for k, buffer in enumerate(buffers)]
+        disc_figures = train_discriminator(
+            disc, disc_optimizer, disc_params, disc_grad, policy_obs, policy_actions, buffer_obs,
+            [torch.from_numpy(buffer.actions) if buffer.episodes else None for buffer in buffers],
+            epochs, num_minibatches, generators)
+        bonus = imitation_bonus(disc, policy_obs, policy_actions).numpy().astype(np.float64)
+        raw_r_im = bonus.reshape(num_seeds, steps, num_envs).transpose(1, 0, 2).copy()
+        raw_r_im[:, [not buffer.episodes for buffer in buffers]] = 0.0  # no buffer yet, no bonus
+    return raw_r_im, disc_figures
+
+
+def scale_imitation(raw_r_im: np.ndarray, imitation_scalers: list[ReturnScaler], buffers: list[TopKBuffer],
+                    terminations: np.ndarray) -> np.ndarray:
+    """r_im divided by its running return std, one scaler per seed: a seed's starts when its buffer does."""
+    r_im = raw_r_im.copy()
+    for seed_index, (buffer, imitation_scaler) in enumerate(zip(buffers, imitation_scalers)):
+        if buffer.episodes:
+            r_im[:, seed_index:seed_index + 1] = imitation_scaler(raw_r_im[:, seed_index:seed_index + 1],
+                                                                  terminations[:, seed_index:seed_index + 1])
+    return r_im
+
+
+# ======== EE: the schedule of nu and the reward of Eq. (7) (Sec. 4) ===============================
+def scheduled_nu(step: int, schedule: str, period: int, duty: float, explore_steps: int) -> float:
     """nu of Eq. (7) for the transition with this global step index (0 for a run's first transition)."""
-    if args.schedule == "interval":  # square wave (Fig. 1): explore for the first duty * period of each period
-        return 1.0 if step % args.period < args.duty * args.period else 0.0
-    if args.schedule == "first_exp":  # Fig. 2: explore, then imitate for the rest of the run
-        return 1.0 if step < args.explore_steps else 0.0
-    return 0.0  # direct: no stages; mix_rewards does not read nu, and it is not logged
+    if schedule == "interval":  # square wave (Fig. 1): explore for the first duty * period of each period
+        return 1.0 if step % period < duty * period else 0.0
+    if schedule == "first_exp":  # Fig. 2: explore, then imitate for the rest of the run
+        return 1.0 if step < explore_steps else 0.0
+    return 0.0  # not read: direct has no stages (direct_reward), and adaptive's nu is AdaptiveNu's
 
 
-def mix_rewards(ext: np.ndarray, exp: np.ndarray, im: np.ndarray, nu: np.ndarray, args: Args) -> np.ndarray:
-    """The reward the policy learns from, per transition, from the three (scaled) terms."""
-    if args.schedule == "direct":  # Sec. 5.4: r = alpha * r_im + (1 - alpha) * r_ext + beta * r_exp
-        return args.direct_alpha * im + (1 - args.direct_alpha) * ext + args.beta * exp
-    explore = ext + args.rnd_coef * exp if args.explore_mode == "rnd" else ext  # "none": no bonus (Fig. 4)
-    return np.where(nu == 1.0, explore, im)  # Eq. (7) with nu in {0, 1}: one stage's terms, exactly
+class AdaptiveNu:
+    """nu of Eq. (7) decided online for each seed, from signals the agent already has (--schedule adaptive).
 
-
-def truncation_bootstraps(terminations: np.ndarray, truncations: np.ndarray, episodic: bool) -> np.ndarray:
-    """Which finished episodes bootstrap their value target from V(last observation).
-
-    Dense task: a time-limit truncation cut the episode, it did not finish it, so the value of the last
-    observation is bootstrapped (Pardo et al. 2018, "Time Limits in RL"; CleanRL treats truncation as
-    termination). Episodic task: the time limit is part of the reward's definition (the sum is paid at
-    truncation and nothing after it), so truncation is a true end and bootstrapping would add a return
-    that the task never pays: there, truncation is termination.
+    Each stage lasts while its own signal keeps rising, and hands over to the other stage once that
+    signal has not risen for --stall-window steps:
+      - exploration (nu = 1) is for finding better episodes, so its signal is the best external return in
+        the top-k buffer: while exploring keeps raising it, exploration pays; once it stalls, the buffer
+        holds the best the agent can find for now, and self-imitation takes over;
+      - self-imitation (nu = 0) is for converging on the buffer's behaviour, so its signal is the
+        policy's own recent return (the mean of its last 10 episodes): while it rises the policy is still
+        catching up; once it stalls, the policy sits at the local optimum the paper expects self-imitation
+        to reach (Sec. 4), and exploration starts again from there.
+    This is the loop that the paper's interval schedule runs open-loop with constants tuned per benchmark
+    (250k steps of exploration, then 750k of imitation), closed on what each seed observes. A policy that
+    stalls below the buffer's worst episode also hands back to exploration: imitating further would not
+    help it, and exploring may find a better buffer to imitate. One constant, the same for every task:
+    the window, 100k steps by default (a tenth of the paper's runs, a third of first_exp's exploration),
+    which is also every stage's shortest length, so stages cannot chatter. Every run starts exploring, as
+    both of the paper's schedules do; the signal is read once per rollout, after the buffer has taken the
+    rollout's episodes, so nu is constant within a rollout.
     """
-    if episodic:
-        return np.zeros_like(truncations)
-    return truncations & ~terminations
+
+    def __init__(self, num_seeds: int, stall_window: int):
+        self.stall_window = stall_window
+        self.nu = np.ones(num_seeds)
+        self.best = np.full(num_seeds, -np.inf)  # the current stage's signal at its highest so far
+        self.last_rise = np.zeros(num_seeds, dtype=np.int64)  # the step at which that was reached
+        self.recent_returns = [deque(maxlen=10) for _ in range(num_seeds)]
+
+    def signal(self, k: int, buffer_returns: list[float]) -> float:
+        if self.nu[k] == 1.0:
+            return max(buffer_returns, default=-np.inf)
+        return float(np.mean(self.recent_returns[k])) if self.recent_returns[k] else -np.inf
+
+    def update(self, global_step: int, buffer_returns: list[list[float]], episode_returns: list[list[float]]) -> list[int]:
+        """Take in one rollout (each seed's buffer returns and the returns of its episodes that ended) and
+        return the seeds that switch stage for the next rollout."""
+        switched = []
+        for k, (held, ended) in enumerate(zip(buffer_returns, episode_returns)):
+            self.recent_returns[k].extend(ended)
+            value = self.signal(k, held)
+            if value > self.best[k]:
+                self.best[k], self.last_rise[k] = value, global_step
+            elif global_step - self.last_rise[k] >= self.stall_window:
+                self.nu[k] = 1.0 - self.nu[k]
+                self.best[k], self.last_rise[k] = -np.inf, global_step
+                switched.append(k)
+        return switched
+
+    def state_dict(self, k: int) -> dict:
+        return {"nu": float(self.nu[k]), "best": float(self.best[k]), "last_rise": int(self.last_rise[k]),
+                "recent_returns": list(self.recent_returns[k])}
+
+    def load_state_dicts(self, states: list[dict]) -> None:
+        for k, state in enumerate(states):
+            self.nu[k], self.best[k], self.last_rise[k] = state["nu"], state["best"], state["last_rise"]
+            self.recent_returns[k].extend(state["recent_returns"])
 
 
-def compute_advantages(rewards: np.ndarray, values: np.ndarray, next_value: np.ndarray, dones: np.ndarray,
-                       gamma: float, gae_lambda: float) -> np.ndarray:
-    """Generalised advantage estimation (Schulman et al. 2016) over a (steps, envs) rollout.
+def stage_message(nu: float, explore_mode: str) -> str:
+    """What a stage rewards, for the console."""
+    explored = {"rnd": "r_ext + r_exp (RND)", "none": "r_ext alone", "random": "r_ext, uniformly random actions"}
+    return (f"exploration stage (nu = 1): reward {explored[explore_mode]}" if nu == 1.0
+            else "self-imitation stage (nu = 0): reward r_im = -log D(s, a)")
 
-    dones[t] marks that the episode ended at step t (the next observation starts a new one);
-    next_value is V of the observation that follows the rollout. Any axes after the first (seeds, envs)
-    are independent streams.
-    """
-    advantages = np.zeros_like(rewards)
-    last_gae = np.zeros(rewards.shape[1:])
-    for step in reversed(range(rewards.shape[0])):
-        following_value = next_value if step == rewards.shape[0] - 1 else values[step + 1]
-        nonterminal = 1.0 - dones[step]
-        delta = rewards[step] + gamma * following_value * nonterminal - values[step]
-        last_gae = delta + gamma * gae_lambda * nonterminal * last_gae
-        advantages[step] = last_gae
-    return advantages
+
+def interpolated_reward(r_ext: np.ndarray, r_exp: np.ndarray, r_im: np.ndarray, nu: np.ndarray, explore_mode: str,
+                        rnd_coef: float) -> np.ndarray:
+    """Eq. (7), r = (1 - nu) * r_im + nu * (r_ext + r_exp) with nu in {0, 1}, per transition: exactly one
+    stage's terms, so that a NaN or a huge value in the other stage's term cannot leak in. The exploration
+    stage pays r_ext + rnd_coef * r_exp in rnd mode, and r_ext alone in Fig. 4's "no exp" and "random exp"
+    modes (in random mode, no transition of the exploration stage trains the policy or the value)."""
+    explore = r_ext + rnd_coef * r_exp if explore_mode == "rnd" else r_ext
+    return np.where(nu == 1.0, explore, r_im)
+
+
+def direct_reward(r_ext: np.ndarray, r_exp: np.ndarray, r_im: np.ndarray, alpha: float, beta: float) -> np.ndarray:
+    """The direct-mixing ablation of Sec. 5.4, no stages: r = alpha * r_im + (1 - alpha) * r_ext + beta * r_exp."""
+    return alpha * r_im + (1 - alpha) * r_ext + beta * r_exp
+
+
+# ======== The loop ================================================================================
+def main() -> None:
+    args, seeds, run_dirs, checkpoints = start_run("ee_ppo")
+    num_seeds, num_envs = args.num_seeds, args.num_envs
+    batch_size = num_envs * args.num_steps  # per seed
+    num_iterations = args.total_timesteps // batch_size
+
+    random.seed(args.seed)
+    np.random.seed(args.seed)
+    torch.manual_seed(args.seed)
+    torch.set_num_threads(args.torch_threads)
+    rngs = [np.random.default_rng(seed) for seed in seeds]  # each seed's action noise
+    generators = [torch.Generator().manual_seed(seed) for seed in seeds]  # each seed's weights, then minibatches
+
+    envs = make_envs(args.env, args.episodic, num_seeds * num_envs)  # env j of seed k is env k * num_envs + j
+    obs_dim = envs.single_observation_space.shape[0]
+    act_dim = envs.single_action_space.shape[0]
+    act_low, act_high = envs.single_action_space.low, envs.single_action_space.high
+
+    agent = Agent(obs_dim, act_dim, generators)
+    seed_params, flat_grad = flatten_parameters(agent)
+    optimizer = torch.optim.Adam(seed_params, lr=args.learning_rate, eps=1e-5, fused=True)
+    rnd_target = rnd_network(obs_dim, args.rnd_output_dim, generators).requires_grad_(False)  # f: fixed for ever
+    rnd_predictor = rnd_network(obs_dim, args.rnd_output_dim, generators)
+    rnd_params, _ = flatten_parameters(rnd_predictor)
+    rnd_optimizer = torch.optim.Adam(rnd_params, lr=args.rnd_lr, fused=True)
+    rnd_obs_rms = RunningMeanStd(num_seeds, (obs_dim,))
+    disc = Discriminator(obs_dim, act_dim, generators)
+    disc_params, disc_grad = flatten_parameters(disc)
+    disc_optimizer = torch.optim.Adam(disc_params, lr=args.disc_lr, fused=True)
+    buffers = [TopKBuffer(args.buffer_size) for _ in seeds]
+    adaptive = AdaptiveNu(num_seeds, args.stall_window) if args.schedule == "adaptive" else None
+    unfinished = [[[] for _ in range(num_envs)] for _ in seeds]  # per seed and env, the pieces of its open episode
+
+    # Observation normalisation (CleanRL's NormalizeObservation + clip to [-10, 10]). MuJoCo state
+    # components differ in scale by orders of magnitude; with an episodic reward the critic must
+    # regress a return that appears only at the end from these inputs, so badly scaled inputs cost more.
+    obs_rms = RunningMeanStd(num_seeds, (obs_dim,))
+    normalize = partial(obs_rms.normalize, clip=10.0)
+
+    # Reward scaling (CleanRL's NormalizeReward): see ReturnScaler. Each bonus gets its own scaler, so
+    # that Eq. (7) adds terms of one scale (the reference RND divides its bonus in the same way); the
+    # imitation bonus one per seed, as each starts when its buffer does.
+    reward_scaler = ReturnScaler(num_seeds, num_envs, args.gamma)
+    exploration_scaler = ReturnScaler(num_seeds, num_envs, args.gamma)
+    imitation_scalers = [ReturnScaler(1, num_envs, args.gamma) for _ in seeds]
+
+    rollout_shape = (args.num_steps, num_seeds, num_envs)
+    obs_buf = np.zeros((*rollout_shape, obs_dim), dtype=np.float32)
+    actions_buf = np.zeros((*rollout_shape, act_dim), dtype=np.float32)
+    rewards_buf = np.zeros(rollout_shape)
+    dones_buf = np.zeros(rollout_shape, dtype=bool)
+    terminations_buf = np.zeros(rollout_shape, dtype=bool)  # true ends only, for the reward scalers (as CleanRL's)
+    # Steps whose value target bootstraps from the value of the episode's last observation.
+    bootstrap_buf = np.zeros(rollout_shape, dtype=bool)
+    final_obs_buf = np.zeros((*rollout_shape, obs_dim), dtype=np.float32)
+    # The (s, a) pairs as the env saw them, for the buffer and the discriminator: the unnormalised
+    # observation (normalised afresh whenever D sees it, so old buffer pairs and new policy pairs are
+    # whitened alike) and the clipped action that was executed.
+    raw_obs_buf = np.zeros((*rollout_shape, obs_dim), dtype=np.float32)
+    env_actions_buf = np.zeros((*rollout_shape, act_dim), dtype=np.float32)
+    episode_return_buf = np.zeros(rollout_shape)  # R = sum r_ext, at each episode's last step
+    # s' of each step, unnormalised, for the bonus: at an episode's end its last observation, not the reset one.
+    next_raw_obs_buf = np.zeros((*rollout_shape, obs_dim))
+    nu_buf = np.zeros(rollout_shape)  # nu of Eq. (7) for each transition
+    policy_acted_buf = np.ones(rollout_shape, dtype=bool)  # False: a random-mode action
+
+    global_step, first_iteration = 0, 1
+    if checkpoints:  # everything but the envs, which start fresh episodes (the open ones are dropped)
+        with checkpoint_fit(args.resume):
+            restore_ppo(checkpoints, agent, optimizer, seed_params, obs_rms, reward_scaler.return_rms, generators, rngs)
+            restore_rnd(checkpoints, rnd_predictor, rnd_target, rnd_optimizer, rnd_params, rnd_obs_rms)
+            exploration_scaler.return_rms.load_state_dicts([checkpoint["exploration_rms"] for checkpoint in checkpoints])
+            restore_gasil(checkpoints, disc, disc_optimizer, disc_params, buffers)
+            for scaler, checkpoint in zip(imitation_scalers, checkpoints):
+                scaler.return_rms.load_state_dicts([checkpoint["imitation_rms"]])
+            if adaptive:
+                adaptive.load_state_dicts([checkpoint["adaptive_nu"] for checkpoint in checkpoints])
+        global_step, first_iteration = checkpoints[0]["global_step"], checkpoints[0]["iteration"] + 1
+        print(f"resuming {' '.join(run_dirs)} at step {global_step}", flush=True)
+
+    writers, run_provenance = open_writers(run_dirs, vars(args), seeds, global_step, resumed=checkpoints is not None)
+    stop_signals = catch_stop_signals()
+
+    start_step, start_time = global_step, time.time()
+    last_print = start_time
+    recent_returns = [deque(maxlen=10) for _ in seeds]
+    raw_obs, _ = envs.reset(seed=[seed + global_step + env_idx for seed in seeds for env_idx in range(num_envs)])
+    raw_obs = raw_obs.reshape(num_seeds, num_envs, obs_dim)
+    obs_rms.update(raw_obs)
+    next_obs = normalize(raw_obs)
+
+    nu_at = partial(scheduled_nu, schedule=args.schedule, period=args.period, duty=args.duty,
+                    explore_steps=args.explore_steps)
+    stage = None
+    if adaptive:
+        for seed, nu in zip(seeds, adaptive.nu):
+            print(f"step {global_step}: seed {seed}: {stage_message(nu, args.explore_mode)}", flush=True)
+    for iteration in range(first_iteration, num_iterations + 1):
+        if args.schedule in ("interval", "first_exp") and nu_at(global_step) != stage:  # say what this stage rewards
+            stage = nu_at(global_step)
+            print(f"step {global_step}: {stage_message(stage, args.explore_mode)}", flush=True)
+        if args.anneal_lr:
+            optimizer.param_groups[0]["lr"] = (1.0 - (iteration - 1.0) / num_iterations) * args.learning_rate
+        actor = agent.numpy_actor()
+        bootstrap_buf[:] = False
+
+        # The rollout
+        for step in range(args.num_steps):
+            nu_buf[step] = adaptive.nu[:, None] if adaptive else nu_at(global_step)  # global_step: the transitions before this one
+            global_step += num_envs
+            obs_buf[step] = next_obs
+            raw_obs_buf[step] = raw_obs
+            action = sample_action(actor, next_obs, rngs)
+            policy_acted_buf[step] = (args.explore_mode != "random") | (nu_buf[step] != 1.0)
+            for k in np.flatnonzero(~policy_acted_buf[step, :, 0]):  # "random exp" (Fig. 4): uniform actions while exploring
+                action[k] = rngs[k].uniform(act_low, act_high, (num_envs, act_dim))
+            actions_buf[step] = action  # stored unclipped: the log-prob is of what the policy sampled
+            env_actions_buf[step] = np.clip(action, act_low, act_high)
+            raw_obs, reward, terminations, truncations, infos = envs.step(
+                env_actions_buf[step].reshape(num_seeds * num_envs, act_dim))
+            rewards_buf[step] = reward.reshape(num_seeds, num_envs)
+            dones_buf[step] = (terminations | truncations).reshape(num_seeds, num_envs)
+            terminations_buf[step] = terminations.reshape(num_seeds, num_envs)
+            raw_obs = raw_obs.reshape(num_seeds, num_envs, obs_dim)
+            next_raw_obs_buf[step] = raw_obs
+            obs_rms.update(raw_obs)
+            next_obs = normalize(raw_obs)
+
+            if dones_buf[step].any():
+                for env_idx in np.flatnonzero(dones_buf[step]):  # (seed, env) in row-major order, as in envs
+                    next_raw_obs_buf[step].reshape(-1, obs_dim)[env_idx] = infos["final_obs"][env_idx]
+                bootstrap_buf[step] = truncation_bootstraps(terminations, truncations,
+                                                            args.episodic).reshape(num_seeds, num_envs)
+                if bootstrap_buf[step].any():
+                    final_obs = np.stack([obs if obs is not None else np.zeros(obs_dim) for obs in infos["final_obs"]])
+                    final_obs_buf[step] = normalize(final_obs.reshape(num_seeds, num_envs, obs_dim))
+                episode = infos["final_info"]["episode"]
+                for env_idx in np.flatnonzero(infos["final_info"]["_episode"]):
+                    seed_index = env_idx // num_envs
+                    episode_return_buf[step, seed_index, env_idx % num_envs] = episode["r"][env_idx]
+                    recent_returns[seed_index].append(float(episode["r"][env_idx]))
+                    writers[seed_index].add_scalar("charts/episodic_return", episode["r"][env_idx], global_step)
+                    writers[seed_index].add_scalar("charts/episodic_length", episode["l"][env_idx], global_step)
+
+        # The bonuses. r_exp of the whole rollout in one batch (as in ppo_rnd.py); the predictor trains in
+        # both stages, so that the bonus is current when exploration resumes.
+        raw_r_exp, rnd_inputs = exploration_bonus(rnd_predictor, rnd_target, rnd_obs_rms, next_raw_obs_buf)
+        r_exp = exploration_scaler(raw_r_exp.astype(np.float64), terminations_buf)
+        # r_im (as in ppo_gasil.py), in GASIL's order: the buffer takes the episodes that finished, then D
+        # trains (in both stages, so that it tracks the current policy), then it gives the bonus.
+        was_empty = [not buffer.episodes for buffer in buffers]
+        fill_buffers(buffers, unfinished, raw_obs_buf, env_actions_buf, dones_buf, episode_return_buf)
+        for k, (seed, buffer, empty_before) in enumerate(zip(seeds, buffers, was_empty)):
+            if not buffer.episodes and iteration == 1:
+                print(f"seed {seed}: buffer empty: no imitation bonus and no discriminator training until an episode ends")
+            elif buffer.episodes and empty_before:
+                in_use = args.schedule == "direct" or nu_buf[-1, k, 0] == 0.0
+                print(f"step {global_step}: seed {seed}'s buffer holds its first episode; D trains on it"
+                      + ("; imitation bonus on" if in_use else ", but r_im is not used in the exploration stage"))
+        raw_r_im, disc_figures = imitation_bonuses(disc, disc_optimizer, disc_params, disc_grad, buffers, raw_obs_buf,
+                                                   env_actions_buf, normalize, args.disc_epochs,
+                                                   args.disc_num_minibatches, generators)
+        r_im = scale_imitation(raw_r_im, imitation_scalers, buffers, terminations_buf)
+        if adaptive:  # the next rollout's nu, from what this one brought (see AdaptiveNu)
+            ended = [episode_return_buf[:, k][dones_buf[:, k]].tolist() for k in range(num_seeds)]
+            for k in adaptive.update(global_step, [buffer.returns for buffer in buffers], ended):
+                print(f"step {global_step}: seed {seeds[k]}: its signal has not risen for {args.stall_window} steps: "
+                      f"{stage_message(adaptive.nu[k], args.explore_mode)}", flush=True)
+
+        # The reward: Eq. (7) (or Sec. 5.4's direct mix) of r_ext, r_exp and r_im, each divided by the running
+        # std of its own discounted return, so that the terms it adds have one scale
+        r_ext = reward_scaler(rewards_buf, terminations_buf)
+        if args.schedule == "direct":
+            rewards = direct_reward(r_ext, r_exp, r_im, args.direct_alpha, args.beta)
+        else:
+            rewards = interpolated_reward(r_ext, r_exp, r_im, nu_buf, args.explore_mode, args.rnd_coef)
+
+        # --- values and advantages ---
+        # Values and log-probs of the whole rollout in one batch, from the networks that acted; each
+        # seed's batch is its (steps x envs) transitions in time order.
+        b_obs = torch.from_numpy(seed_major(obs_buf))
+        b_actions = torch.from_numpy(seed_major(actions_buf))
+        with torch.no_grad():
+            b_logprobs = agent.log_prob(b_obs, b_actions)
+            values = agent.get_value(b_obs).numpy().reshape(num_seeds, args.num_steps, num_envs)
+            values = values.transpose(1, 0, 2).astype(np.float64)
+            next_value = agent.get_value(torch.from_numpy(next_obs)).numpy().astype(np.float64)
+            if bootstrap_buf.any():
+                final_values = agent.get_value(torch.from_numpy(seed_major(final_obs_buf))).numpy()
+                final_values = final_values.reshape(num_seeds, args.num_steps, num_envs).transpose(1, 0, 2)
+                rewards[bootstrap_buf] += args.gamma * final_values[bootstrap_buf]
+
+        advantages = compute_advantages(rewards, values, next_value, dones_buf, args.gamma, args.gae_lambda)
+        check_finite("advantages", advantages, global_step)
+        returns = advantages + values
+
+        b_advantages = torch.from_numpy(seed_major(advantages).astype(np.float32))
+        b_returns = torch.from_numpy(seed_major(returns).astype(np.float32))
+        b_values = torch.from_numpy(seed_major(values).astype(np.float32))
+        # ---
+
+        # The PPO update trains only on the transitions the policy chose (random mode's random actions are
+        # left out: see the module docstring); the stage, and so this set, is the same for every seed.
+        trained_idx = torch.from_numpy(np.flatnonzero(policy_acted_buf[:, 0].reshape(-1)))
+        minibatch_size = len(trained_idx) // args.num_minibatches
+        num_epochs = args.update_epochs if minibatch_size else 0  # none if every action was random
+
+        # --- ppo update ---
+        # Optimise the clipped surrogate L^CLIP and the clipped value loss of the PPO paper; each seed's
+        # loss is its own mean over its own minibatch, and their sum gives each seed its own gradient.
+        each_seed = torch.arange(num_seeds).unsqueeze(1)  # indexes (S, batch) with perm
+        updating, all_updating = torch.ones(num_seeds, dtype=torch.bool), True  # False once a seed's target-KL stop is hit
+        clipped_fraction, epochs_done = torch.zeros(num_seeds), torch.zeros(num_seeds)
+        logged = {}  # each seed's figures of the last minibatch it trained on, as CleanRL logs them
+        for _ in range(num_epochs):
+            # Shuffle once per epoch; the minibatches are then contiguous slices (views, no copies).
+            perm = trained_idx[torch.stack([torch.randperm(len(trained_idx), generator=generator) for generator in generators])]
+            e_obs, e_actions, e_logprobs = b_obs[each_seed, perm], b_actions[each_seed, perm], b_logprobs[each_seed, perm]
+            e_advantages, e_returns, e_values = (b_advantages[each_seed, perm], b_returns[each_seed, perm],
+                                                 b_values[each_seed, perm])
+            ratios = []  # detached, for the clip fraction, counted once per epoch
+            for start in range(0, minibatch_size * args.num_minibatches, minibatch_size):
+                mb = slice(start, start + minibatch_size)
+                logratio = agent.log_prob(e_obs[:, mb], e_actions[:, mb]) - e_logprobs[:, mb]
+                ratio = logratio.exp()
+                ratios.append(ratio.detach())
+
+                mb_advantages = e_advantages[:, mb]
+                if args.norm_adv:
+                    mb_advantages = ((mb_advantages - mb_advantages.mean(1, keepdim=True))
+                                     / (mb_advantages.std(1, keepdim=True) + 1e-8))
+                pg_loss = torch.max(-mb_advantages * ratio,
+                                    -mb_advantages * torch.clamp(ratio, 1 - args.clip_coef, 1 + args.clip_coef)).mean(1)
+
+                new_value = agent.get_value(e_obs[:, mb])
+                if args.clip_vloss:
+                    v_clipped = e_values[:, mb] + torch.clamp(new_value - e_values[:, mb], -args.clip_coef, args.clip_coef)
+                    v_loss = 0.5 * torch.max((new_value - e_returns[:, mb]).pow(2),
+                                             (v_clipped - e_returns[:, mb]).pow(2)).mean(1)
+                else:
+                    v_loss = 0.5 * (new_value - e_returns[:, mb]).pow(2).mean(1)
+
+                entropy = agent.entropy()
+                loss = pg_loss - args.ent_coef * entropy + args.vf_coef * v_loss
+                flat_grad.zero_()
+                loss.sum().backward()
+                clip_grad_norms(flat_grad, args.max_grad_norm)
+                if not all_updating:  # Adam skips a seed whose target-KL stop was hit
+                    for seed_param, seed_updating in zip(seed_params, updating.tolist()):
+                        seed_param.grad = seed_param.grad if seed_updating else None
+                optimizer.step()
+                if not all_updating:
+                    for seed_param, grad_row in zip(seed_params, flat_grad):
+                        seed_param.grad = grad_row
+
+            with torch.no_grad():  # of the epoch's last minibatch, as CleanRL logs and checks it
+                approx_kl = ((ratio - 1) - logratio).mean(1)  # http://joschu.net/blog/kl-approx.html
+                for name, value in (("policy_loss", pg_loss), ("value_loss", v_loss), ("entropy", entropy),
+                                    ("approx_kl", approx_kl)):
+                    logged[name] = torch.where(updating, value.detach(), logged.get(name, value.detach()))
+                clipped_fraction += ((torch.cat(ratios, 1) - 1.0).abs() > args.clip_coef).float().mean(1) * updating
+                epochs_done += updating
+            if args.target_kl is not None:
+                updating &= logged["approx_kl"] <= args.target_kl
+                all_updating = bool(updating.all())
+                if not updating.any():
+                    break
+        # ---
+        if logged:  # the policy was updated
+            check_finite("loss", [logged["policy_loss"].numpy(), logged["value_loss"].numpy()], global_step)
+        check_finite("parameters", [p.detach().numpy() for p in seed_params], global_step)
+        rnd_loss = train_predictor(rnd_predictor, rnd_target, rnd_optimizer, rnd_inputs, args.update_epochs,
+                                   args.rnd_num_minibatches, args.update_proportion, generators)
+        check_finite("RND loss", rnd_loss, global_step)
+
+        # Logging and the checkpoint
+        sps = int((global_step - start_step) / (time.time() - start_time))
+        log_ppo_update(writers, global_step, optimizer.param_groups[0]["lr"], logged, clipped_fraction, epochs_done,
+                       returns, values, sps)
+        log_rnd(writers, global_step, raw_r_exp, r_exp, rnd_loss)
+        if args.schedule != "direct":  # direct has no stages
+            for seed_index, writer in enumerate(writers):  # the rollout's fraction of exploration
+                writer.add_scalar("charts/nu", nu_buf[:, seed_index].mean(), global_step)
+        if adaptive:  # what it switches on: the stage's signal, and how long since it last rose
+            for k, writer in enumerate(writers):
+                signal_value = adaptive.signal(k, buffers[k].returns)
+                if np.isfinite(signal_value):
+                    writer.add_scalar("charts/nu_signal", signal_value, global_step)
+                writer.add_scalar("charts/nu_steps_since_rise", global_step - adaptive.last_rise[k], global_step)
+        log_gasil(writers, global_step, buffers, disc_figures, raw_r_im)
+        for writer in writers:
+            writer.flush()  # an interrupted run keeps every finished iteration's curve
+        if iteration % args.save_every == 0 or iteration == num_iterations or stop_signals:
+            save_checkpoints(run_dirs, [{
+                **run_state("ee_ppo", vars(args), run_dirs, run_provenance, seeds[k], iteration, global_step),
+                **ppo_state(k, agent, optimizer, seed_params, obs_rms, reward_scaler.return_rms, generators[k], rngs[k]),
+                **rnd_state(k, rnd_predictor, rnd_target, rnd_optimizer, rnd_params, rnd_obs_rms),
+                "exploration_rms": exploration_scaler.return_rms.state_dict(k),
+                **gasil_state(k, disc, disc_optimizer, disc_params, buffers[k]),
+                "imitation_rms": imitation_scalers[k].return_rms.state_dict(0),
+                **({"adaptive_nu": adaptive.state_dict(k)} if adaptive else {})}
+                for k in range(num_seeds)])
+        if time.time() - last_print >= 10 or iteration in (1, num_iterations):
+            last_print = time.time()
+            print_progress(global_step, args.total_timesteps, recent_returns, sps)
+        if iteration < num_iterations:
+            stop_if_signalled(stop_signals, envs, global_step, run_dirs)
+
+    envs.close()
+    for writer in writers:
+        writer.close()
+
+
+# ==================================================================================================
+# Run plumbing: argument checks, run directories, logging, checkpoints and resume. Nothing below
+# changes what the agent computes.
+# ==================================================================================================
+
+
+def check_args(args: Args) -> None:
+    """Stop with a one-line error naming the first bad value, before anything is built."""
+    for flag in ("total_timesteps", "num_envs", "num_steps", "num_minibatches", "update_epochs",
+                 "torch_threads", "save_every", "learning_rate", "clip_coef", "max_grad_norm", "num_seeds",
+                 "buffer_size", "disc_lr", "disc_epochs", "disc_num_minibatches",
+                 "rnd_lr", "rnd_output_dim", "rnd_num_minibatches", "period", "stall_window"):
+        if not getattr(args, flag) > 0:
+            sys.exit(f"error: --{flag.replace('_', '-')} must be > 0, got {getattr(args, flag)}")
+    for flag in ("ent_coef", "vf_coef", "rnd_coef", "beta", "explore_steps"):
+        if not getattr(args, flag) >= 0:
+            sys.exit(f"error: --{flag.replace('_', '-')} must be >= 0, got {getattr(args, flag)}")
+    if args.seed < 0:
+        sys.exit(f"error: --seed must be >= 0, got {args.seed}")
+    if args.track and args.num_seeds > 1:
+        sys.exit(f"error: --track logs one W&B run per process; it needs --num-seeds 1, got {args.num_seeds}")
+    if not args.exp_name or "/" in args.exp_name:
+        sys.exit(f"error: --exp-name {args.exp_name!r} must be a non-empty name without '/'")
+    if not 0 < args.gamma <= 1:
+        sys.exit(f"error: --gamma must be in (0, 1], got {args.gamma}")
+    if not 0 <= args.gae_lambda <= 1:
+        sys.exit(f"error: --gae-lambda must be in [0, 1], got {args.gae_lambda}")
+    if args.target_kl is not None and not args.target_kl > 0:
+        sys.exit(f"error: --target-kl must be > 0, got {args.target_kl}")
+    for flag in ("duty", "direct_alpha"):
+        if not 0 <= getattr(args, flag) <= 1:
+            sys.exit(f"error: --{flag.replace('_', '-')} must be in [0, 1], got {getattr(args, flag)}")
+    if not 0 < args.update_proportion <= 1:
+        sys.exit(f"error: --update-proportion must be in (0, 1], got {args.update_proportion}")
+    if args.schedule == "adaptive" and args.explore_mode == "random" and args.num_seeds > 1:
+        sys.exit(f"error: --schedule adaptive with --explore-mode random needs --num-seeds 1, got {args.num_seeds} "
+                 "(each seed's own stage would choose which transitions its update trains on)")
+    if args.schedule == "direct" and args.explore_mode != "rnd":
+        sys.exit(f"error: --explore-mode {args.explore_mode} needs an exploration stage; the direct schedule "
+                 "has none (use --schedule interval or first_exp)")
+    batch_size = args.num_envs * args.num_steps
+    if args.rnd_num_minibatches > batch_size:
+        sys.exit(f"error: --rnd-num-minibatches {args.rnd_num_minibatches} is more than the batch "
+                 f"(--num-envs x --num-steps = {batch_size})")
+    if args.disc_num_minibatches > batch_size:
+        sys.exit(f"error: --disc-num-minibatches {args.disc_num_minibatches} is more than the batch "
+                 f"(--num-envs x --num-steps = {batch_size})")
+    if batch_size % args.num_minibatches:
+        sys.exit(f"error: the batch (--num-envs x --num-steps = {batch_size}) is not divisible by "
+                 f"--num-minibatches {args.num_minibatches}")
+    if args.total_timesteps < batch_size:
+        sys.exit(f"error: --total-timesteps {args.total_timesteps} is less than one rollout "
+                 f"(--num-envs x --num-steps = {batch_size})")
+    if args.env not in gym.registry:
+        close = difflib.get_close_matches(args.env, list(gym.registry), n=3, cutoff=0.6)
+        hint = f"; did you mean {' or '.join(close)}?" if close else "; see gymnasium.registry for ids"
+        sys.exit(f"error: unknown --env {args.env!r}{hint}")
+
+
+def check_spaces(envs: gym.vector.VectorEnv, env_id: str) -> None:
+    """This agent is for continuous control: a flat Box observation and a Box action."""
+    obs_space, act_space = envs.single_observation_space, envs.single_action_space
+    if not isinstance(act_space, gym.spaces.Box):
+        sys.exit(f"error: --env {env_id} has a {type(act_space).__name__} action space; only Box "
+                 "(continuous) actions are supported")
+    if not (isinstance(obs_space, gym.spaces.Box) and len(obs_space.shape) == 1):
+        sys.exit(f"error: --env {env_id} has observation space {obs_space}; only flat Box "
+                 "observations are supported")
+
+
+def start_run(script: str) -> tuple[Args, list[int], list[str], list[dict] | None]:
+    """The run's flags (a resumed run's own), its seeds, one run directory per seed, and the seeds'
+    checkpoints when it resumes (None for a new run); W&B is started here with --track."""
+    args, unknown = tyro.cli(Args, return_unknown_args=True)
+    if unknown:
+        sys.exit(f"error: unrecognized arguments: {' '.join(unknown)} (see --help)")
+    checkpoints = None
+    if args.resume:
+        run_dirs, checkpoints = load_checkpoints(args.resume, script)
+        args = resumed_args(args, checkpoints[0], given_flags(sys.argv[1:]))
+    check_args(args)
+    seeds = [args.seed + index for index in range(args.num_seeds)]
+    run_names = [f"{args.env}__{args.exp_name}__{seed}__{int(time.time())}" for seed in seeds]
+    if not args.resume:
+        run_dirs = []
+        for run_name in run_names:  # never mix two runs' event files (same flags, same second)
+            run_dir, duplicate = os.path.join(args.runs_dir, run_name), 0
+            while os.path.exists(run_dir):
+                duplicate += 1
+                run_dir = os.path.join(args.runs_dir, f"{run_name}_{duplicate}")
+            run_dirs.append(run_dir)
+    if args.track:
+        try:
+            import wandb
+        except ImportError:
+            sys.exit("error: --track needs wandb: pip install wandb")
+        wandb.init(project=args.wandb_project_name, entity=args.wandb_entity, sync_tensorboard=True,
+                   config=vars(args), name=run_names[0], save_code=True)
+    return args, seeds, run_dirs, checkpoints
+
+
+def open_writers(run_dirs: list[str], flags: dict, seeds: list[int], global_step: int,
+                 resumed: bool) -> tuple[list[SummaryWriter], dict]:
+    """One TensorBoard writer per seed, with the hyper-parameters (once) and the provenance (at every
+    start: on resume the code may have moved on). On resume, purge_step drops what the interrupted
+    process logged after its checkpoint."""
+    writers = [SummaryWriter(run_dir, purge_step=global_step + 1 if resumed else None) for run_dir in run_dirs]
+    if not resumed:
+        for writer, seed in zip(writers, seeds):
+            writer.add_text("hyperparameters", "|param|value|\n|-|-|\n"
+                            + "\n".join(f"|{key}|{value}|" for key, value in {**flags, "seed": seed}.items()))
+    run_provenance = provenance()
+    for writer in writers:
+        writer.add_text("provenance", "|what|value|\n|-|-|\n" + "\n".join(f"|{key}|{value}|" for key, value in
+                                                                           run_provenance.items()), global_step)
+    return writers, run_provenance
+
+
+def catch_stop_signals() -> list[str]:
+    """SIGTERM, or SIGUSR1 (what SLURM sends before a time limit with --signal): the loop finishes its
+    iteration, writes the checkpoint and stops, so that --resume loses nothing. The returned list
+    fills with the signals' names."""
+    stop_signals = []
+    for stop in (signal.SIGTERM, signal.SIGUSR1):
+        signal.signal(stop, lambda number, frame: stop_signals.append(signal.Signals(number).name))
+    return stop_signals
 
 
 def check_finite(name: str, value, global_step: int) -> None:
@@ -655,6 +1190,142 @@ def check_finite(name: str, value, global_step: int) -> None:
     if not np.all(np.isfinite(value)):
         sys.exit(f"error: non-finite {name} at step {global_step}; the run stopped and its last checkpoint "
                  "(from before this iteration) is kept")
+
+
+def log_ppo_update(writers: list[SummaryWriter], global_step: int, learning_rate: float, logged: dict,
+                   clipped_fraction: torch.Tensor, epochs_done: torch.Tensor, returns: np.ndarray,
+                   values: np.ndarray, sps: int) -> None:
+    """The update's figures under CleanRL's tags, per seed (its losses only if its policy was updated)."""
+    for seed_index, writer in enumerate(writers):
+        var_returns = np.var(returns[:, seed_index])
+        explained_var = (np.nan if var_returns == 0 else
+                         1 - np.var(returns[:, seed_index] - values[:, seed_index]) / var_returns)
+        writer.add_scalar("charts/learning_rate", learning_rate, global_step)
+        if logged:
+            for name in ("value_loss", "policy_loss", "entropy", "approx_kl"):
+                writer.add_scalar(f"losses/{name}", logged[name][seed_index].item(), global_step)
+            writer.add_scalar("losses/clipfrac", (clipped_fraction / epochs_done)[seed_index].item(), global_step)
+        writer.add_scalar("losses/explained_variance", explained_var, global_step)
+        writer.add_scalar("charts/SPS", sps, global_step)
+
+
+def log_rnd(writers: list[SummaryWriter], global_step: int, raw_r_exp: np.ndarray, r_exp: np.ndarray,
+            rnd_loss: np.ndarray) -> None:
+    for seed_index, writer in enumerate(writers):
+        writer.add_scalar("charts/intrinsic_reward_raw", raw_r_exp[:, seed_index].mean(), global_step)
+        writer.add_scalar("charts/intrinsic_reward", r_exp[:, seed_index].mean(), global_step)
+        writer.add_scalar("losses/rnd_loss", rnd_loss[seed_index], global_step)
+
+
+def log_gasil(writers: list[SummaryWriter], global_step: int, buffers: list[TopKBuffer], disc_figures: np.ndarray,
+              raw_r_im: np.ndarray) -> None:
+    for seed_index, (writer, buffer) in enumerate(zip(writers, buffers)):
+        if buffer.episodes:
+            for name, value in zip(("disc_loss", "disc_accuracy_policy", "disc_accuracy_buffer"),
+                                   disc_figures[:, seed_index]):
+                writer.add_scalar(f"losses/{name}", value, global_step)
+            writer.add_scalar("charts/buffer_return_min", min(buffer.returns), global_step)
+            writer.add_scalar("charts/buffer_return_max", max(buffer.returns), global_step)
+        writer.add_scalar("charts/buffer_size", len(buffer.episodes), global_step)
+        writer.add_scalar("charts/imitation_reward", raw_r_im[:, seed_index].mean(), global_step)
+
+
+def print_progress(global_step: int, total_timesteps: int, recent_returns: list[deque], sps: int) -> None:
+    mean_return = " ".join(f"{np.mean(r):9.1f}" if r else "      n/a" for r in recent_returns)
+    eta = (total_timesteps - global_step) / max(sps, 1)
+    print(f"step {global_step:>9}/{total_timesteps}  return(last 10) {mean_return}  "
+          f"SPS {sps:5d}  ETA {eta / 60:6.1f} min", flush=True)
+
+
+def stop_if_signalled(stop_signals: list[str], envs: gym.vector.VectorEnv, global_step: int, run_dirs: list[str]) -> None:
+    """Stop after a stop signal's checkpoint, saying how to continue."""
+    if stop_signals:
+        envs.close()
+        sys.exit(f"error: stopped by {stop_signals[0]} at step {global_step}, its checkpoint written: continue "
+                 f"with --resume {run_dirs[0]}")
+
+
+def run_state(script: str, flags: dict, run_dirs: list[str], run_provenance: dict, seed: int, iteration: int,
+              global_step: int) -> dict:
+    """What every checkpoint holds about its run: whose it is, its flags, its sibling seeds, where it is."""
+    return {"script": script, "args": flags, "run_names": [os.path.basename(d) for d in run_dirs],
+            "provenance": run_provenance, "seed": seed, "iteration": iteration, "global_step": global_step}
+
+
+def seed_rows(state: dict, seed_index: int) -> dict:
+    """One seed's rows of a state_dict whose tensors all have a leading seed axis: what a 1-seed run saves."""
+    return {name: tensor[seed_index:seed_index + 1].clone() for name, tensor in state.items()}
+
+
+def stacked_rows(states: list[dict]) -> dict:
+    """The seeds' state_dicts (seed_rows of each), stacked back along the seed axis."""
+    return {name: torch.cat([state[name] for state in states]) for name in states[0]}
+
+
+def restore_optimizer(optimizer: torch.optim.Optimizer, seed_params: list[nn.Parameter], states: list[dict]) -> None:
+    """Each seed's Adam state (one flat parameter per seed), from its own checkpoint."""
+    for seed_param, state in zip(seed_params, states):
+        optimizer.state[seed_param] = {key: value.clone() for key, value in state.items()}
+
+
+def ppo_state(k: int, agent: Agent, optimizer: torch.optim.Optimizer, seed_params: list[nn.Parameter],
+              obs_rms: RunningMeanStd, reward_rms: RunningMeanStd, generator: torch.Generator,
+              rng: np.random.Generator) -> dict:
+    """Seed k's PPO core, as a 1-seed run saves its own."""
+    return {"agent": seed_rows(agent.state_dict(), k), "optimizer": optimizer.state[seed_params[k]],
+            "obs_rms": obs_rms.state_dict(k), "reward_rms": reward_rms.state_dict(k),
+            "torch_rng": generator.get_state(), "numpy_rng": rng.bit_generator.state}
+
+
+def restore_ppo(checkpoints: list[dict], agent: Agent, optimizer: torch.optim.Optimizer, seed_params: list[nn.Parameter],
+                obs_rms: RunningMeanStd, reward_rms: RunningMeanStd, generators: list[torch.Generator],
+                rngs: list[np.random.Generator]) -> None:
+    agent.load_state_dict(stacked_rows([checkpoint["agent"] for checkpoint in checkpoints]))
+    restore_optimizer(optimizer, seed_params, [checkpoint["optimizer"] for checkpoint in checkpoints])
+    obs_rms.load_state_dicts([checkpoint["obs_rms"] for checkpoint in checkpoints])
+    reward_rms.load_state_dicts([checkpoint["reward_rms"] for checkpoint in checkpoints])
+    for generator, rng, checkpoint in zip(generators, rngs, checkpoints):
+        generator.set_state(checkpoint["torch_rng"])
+        rng.bit_generator.state = checkpoint["numpy_rng"]
+
+
+def rnd_state(k: int, rnd_predictor: SeedMLP, rnd_target: SeedMLP, rnd_optimizer: torch.optim.Optimizer,
+              rnd_params: list[nn.Parameter], rnd_obs_rms: RunningMeanStd) -> dict:
+    """Seed k's RND: f^, f, f^'s Adam state and RND's input statistics."""
+    return {"rnd_predictor": seed_rows(rnd_predictor.state_dict(), k), "rnd_target": seed_rows(rnd_target.state_dict(), k),
+            "rnd_optimizer": rnd_optimizer.state[rnd_params[k]], "rnd_obs_rms": rnd_obs_rms.state_dict(k)}
+
+
+def restore_rnd(checkpoints: list[dict], rnd_predictor: SeedMLP, rnd_target: SeedMLP, rnd_optimizer: torch.optim.Optimizer,
+                rnd_params: list[nn.Parameter], rnd_obs_rms: RunningMeanStd) -> None:
+    rnd_predictor.load_state_dict(stacked_rows([checkpoint["rnd_predictor"] for checkpoint in checkpoints]))
+    rnd_target.load_state_dict(stacked_rows([checkpoint["rnd_target"] for checkpoint in checkpoints]))
+    restore_optimizer(rnd_optimizer, rnd_params, [checkpoint["rnd_optimizer"] for checkpoint in checkpoints])
+    rnd_obs_rms.load_state_dicts([checkpoint["rnd_obs_rms"] for checkpoint in checkpoints])
+
+
+def gasil_state(k: int, disc: Discriminator, disc_optimizer: torch.optim.Optimizer, disc_params: list[nn.Parameter],
+                buffer: TopKBuffer) -> dict:
+    """Seed k's GASIL: D, D's Adam state and the top-k buffer."""
+    return {"disc": seed_rows(disc.state_dict(), k), "disc_optimizer": disc_optimizer.state[disc_params[k]],
+            "buffer": buffer.state_dict()}
+
+
+def restore_gasil(checkpoints: list[dict], disc: Discriminator, disc_optimizer: torch.optim.Optimizer,
+                  disc_params: list[nn.Parameter], buffers: list[TopKBuffer]) -> None:
+    disc.load_state_dict(stacked_rows([checkpoint["disc"] for checkpoint in checkpoints]))
+    restore_optimizer(disc_optimizer, disc_params, [checkpoint["disc_optimizer"] for checkpoint in checkpoints])
+    for buffer, checkpoint in zip(buffers, checkpoints):
+        buffer.load_state_dict(checkpoint["buffer"])
+
+
+@contextmanager
+def checkpoint_fit(resume_dir: str):
+    """A checkpoint that does not fit the networks built from its own flags stops with a one-line error."""
+    try:
+        yield
+    except (KeyError, RuntimeError, ValueError) as error:
+        sys.exit(f"error: {resume_dir}/checkpoint.pt does not fit this run ({type(error).__name__}); nothing was changed")
 
 
 def save_checkpoints(run_dirs: list[str], checkpoints: list[dict]) -> None:
@@ -747,404 +1418,6 @@ def resumed_args(given: Args, checkpoint: dict, written: set[str]) -> Args:
             sys.exit(f"error: --resume continues a run with its own flags, but --{name.replace('_', '-')} {value} "
                      f"differs from the run's {getattr(saved, name)}")
     return saved
-
-
-def main() -> None:
-    args, unknown = tyro.cli(Args, return_unknown_args=True)
-    if unknown:
-        sys.exit(f"error: unrecognized arguments: {' '.join(unknown)} (see --help)")
-    checkpoints = None
-    if args.resume:
-        run_dirs, checkpoints = load_checkpoints(args.resume, "ee_ppo")
-        args = resumed_args(args, checkpoints[0], given_flags(sys.argv[1:]))
-    check_args(args)
-    num_seeds, num_envs = args.num_seeds, args.num_envs
-    seeds = [args.seed + index for index in range(num_seeds)]
-    batch_size = num_envs * args.num_steps  # per seed
-    num_iterations = args.total_timesteps // batch_size
-    run_names = [f"{args.env}__{args.exp_name}__{seed}__{int(time.time())}" for seed in seeds]
-    if not args.resume:
-        run_dirs = []
-        for run_name in run_names:  # never mix two runs' event files (same flags, same second)
-            run_dir, duplicate = os.path.join(args.runs_dir, run_name), 0
-            while os.path.exists(run_dir):
-                duplicate += 1
-                run_dir = os.path.join(args.runs_dir, f"{run_name}_{duplicate}")
-            run_dirs.append(run_dir)
-    if args.track:
-        try:
-            import wandb
-        except ImportError:
-            sys.exit("error: --track needs wandb: pip install wandb")
-        wandb.init(project=args.wandb_project_name, entity=args.wandb_entity, sync_tensorboard=True,
-                   config=vars(args), name=run_names[0], save_code=True)
-
-    random.seed(args.seed)
-    np.random.seed(args.seed)
-    torch.manual_seed(args.seed)
-    torch.set_num_threads(args.torch_threads)
-    rngs = [np.random.default_rng(seed) for seed in seeds]  # each seed's action noise
-    generators = [torch.Generator().manual_seed(seed) for seed in seeds]  # each seed's weights, then minibatches
-
-    # SAME_STEP autoreset: the step that ends an episode already returns the next episode's first
-    # observation (the last one is in infos["final_obs"]), so no dummy cross-episode transition exists.
-    # One vector env holds every seed's envs: env j of seed k is env k * num_envs + j.
-    try:
-        envs = gym.vector.SyncVectorEnv([make_env(args.env, args.episodic) for _ in range(num_seeds * num_envs)],
-                                        autoreset_mode=gym.vector.AutoresetMode.SAME_STEP, copy=False)
-    except gym.error.Error as error:  # e.g. a registered task whose dependencies are not installed
-        sys.exit(f"error: --env {args.env} cannot be made: {str(error).splitlines()[0]}")
-    check_spaces(envs, args.env)
-    obs_dim = envs.single_observation_space.shape[0]
-    act_dim = envs.single_action_space.shape[0]
-    act_low, act_high = envs.single_action_space.low, envs.single_action_space.high
-
-    agent = Agent(obs_dim, act_dim, generators)
-    seed_params, flat_grad = flatten_parameters(agent)
-    optimizer = torch.optim.Adam(seed_params, lr=args.learning_rate, eps=1e-5, fused=True)
-    rnd_target = rnd_network(obs_dim, args.rnd_output_dim, generators).requires_grad_(False)  # f: fixed for ever
-    rnd_predictor = rnd_network(obs_dim, args.rnd_output_dim, generators)
-    rnd_params, _ = flatten_parameters(rnd_predictor)
-    rnd_optimizer = torch.optim.Adam(rnd_params, lr=args.rnd_lr, fused=True)
-    rnd_obs_rms = RunningMeanStd(num_seeds, (obs_dim,))
-    disc = Discriminator(obs_dim, act_dim, generators)
-    disc_params, disc_grad = flatten_parameters(disc)
-    disc_optimizer = torch.optim.Adam(disc_params, lr=args.disc_lr, fused=True)
-    buffers = [TopKBuffer(args.buffer_size) for _ in seeds]
-    unfinished = [[[] for _ in range(num_envs)] for _ in seeds]  # per seed and env, the pieces of its open episode
-
-    # Observation normalisation (CleanRL's NormalizeObservation + clip to [-10, 10]). MuJoCo state
-    # components differ in scale by orders of magnitude; with an episodic reward the critic must
-    # regress a return that appears only at the end from these inputs, so badly scaled inputs cost more.
-    obs_rms = RunningMeanStd(num_seeds, (obs_dim,))
-    normalize = partial(obs_rms.normalize, clip=10.0)
-
-    # Reward scaling (CleanRL's NormalizeReward): see ReturnScaler. Each bonus gets its own scaler, so
-    # that Eq. (7) adds terms of one scale (the reference RND divides its bonus in the same way); the
-    # imitation bonus one per seed, as each starts when its buffer does.
-    reward_scaler = ReturnScaler(num_seeds, num_envs, args.gamma)
-    exploration_scaler = ReturnScaler(num_seeds, num_envs, args.gamma)
-    imitation_scalers = [ReturnScaler(1, num_envs, args.gamma) for _ in seeds]
-
-    rollout_shape = (args.num_steps, num_seeds, num_envs)
-    obs_buf = np.zeros((*rollout_shape, obs_dim), dtype=np.float32)
-    actions_buf = np.zeros((*rollout_shape, act_dim), dtype=np.float32)
-    rewards_buf = np.zeros(rollout_shape)
-    dones_buf = np.zeros(rollout_shape, dtype=bool)
-    terminations_buf = np.zeros(rollout_shape, dtype=bool)  # true ends only, for the reward scalers (as CleanRL's)
-    # Steps whose value target bootstraps from the value of the episode's last observation.
-    bootstrap_buf = np.zeros(rollout_shape, dtype=bool)
-    final_obs_buf = np.zeros((*rollout_shape, obs_dim), dtype=np.float32)
-    # The (s, a) pairs as the env saw them, for the buffer and the discriminator: the unnormalised
-    # observation (normalised afresh whenever D sees it, so old buffer pairs and new policy pairs are
-    # whitened alike) and the clipped action that was executed.
-    raw_obs_buf = np.zeros((*rollout_shape, obs_dim), dtype=np.float32)
-    env_actions_buf = np.zeros((*rollout_shape, act_dim), dtype=np.float32)
-    episode_return_buf = np.zeros(rollout_shape)  # R = sum r_ext, at each episode's last step
-    # s' of each step, unnormalised, for the bonus: at an episode's end its last observation, not the reset one.
-    next_raw_obs_buf = np.zeros((*rollout_shape, obs_dim))
-    nu_buf = np.zeros(rollout_shape)  # nu of Eq. (7) for each transition
-    policy_acted_buf = np.ones(rollout_shape, dtype=bool)  # False: a random-mode action
-
-    global_step, first_iteration = 0, 1
-    if checkpoints:  # everything but the envs, which start fresh episodes (the open ones are dropped)
-        try:
-            agent.load_state_dict(stacked_rows([checkpoint["agent"] for checkpoint in checkpoints]))
-            for seed_param, checkpoint in zip(seed_params, checkpoints):
-                optimizer.state[seed_param] = {key: value.clone() for key, value in checkpoint["optimizer"].items()}
-            obs_rms.load_state_dicts([checkpoint["obs_rms"] for checkpoint in checkpoints])
-            reward_scaler.return_rms.load_state_dicts([checkpoint["reward_rms"] for checkpoint in checkpoints])
-            rnd_predictor.load_state_dict(stacked_rows([checkpoint["rnd_predictor"] for checkpoint in checkpoints]))
-            rnd_target.load_state_dict(stacked_rows([checkpoint["rnd_target"] for checkpoint in checkpoints]))
-            for rnd_param, checkpoint in zip(rnd_params, checkpoints):
-                rnd_optimizer.state[rnd_param] = {key: value.clone() for key, value in checkpoint["rnd_optimizer"].items()}
-            rnd_obs_rms.load_state_dicts([checkpoint["rnd_obs_rms"] for checkpoint in checkpoints])
-            disc.load_state_dict(stacked_rows([checkpoint["disc"] for checkpoint in checkpoints]))
-            for disc_param, buffer, imitation_scaler, checkpoint in zip(disc_params, buffers, imitation_scalers, checkpoints):
-                disc_optimizer.state[disc_param] = {key: value.clone() for key, value in checkpoint["disc_optimizer"].items()}
-                buffer.load_state_dict(checkpoint["buffer"])
-                imitation_scaler.return_rms.load_state_dicts([checkpoint["imitation_rms"]])
-            exploration_scaler.return_rms.load_state_dicts([checkpoint["exploration_rms"] for checkpoint in checkpoints])
-            for generator, rng, checkpoint in zip(generators, rngs, checkpoints):
-                generator.set_state(checkpoint["torch_rng"])
-                rng.bit_generator.state = checkpoint["numpy_rng"]
-        except (KeyError, RuntimeError, ValueError) as error:
-            sys.exit(f"error: {args.resume}/checkpoint.pt does not fit this run ({type(error).__name__}); "
-                     "nothing was changed")
-        global_step, first_iteration = checkpoints[0]["global_step"], checkpoints[0]["iteration"] + 1
-        print(f"resuming {' '.join(run_dirs)} at step {global_step}", flush=True)
-
-    # On resume, purge_step drops what the interrupted process logged after its checkpoint.
-    writers = [SummaryWriter(run_dir, purge_step=global_step + 1 if checkpoints else None) for run_dir in run_dirs]
-    if not checkpoints:
-        for writer, seed in zip(writers, seeds):
-            writer.add_text("hyperparameters", "|param|value|\n|-|-|\n"
-                            + "\n".join(f"|{key}|{value}|" for key, value in {**vars(args), "seed": seed}.items()))
-    run_provenance = provenance()  # again on resume, at the resumed step: the code may have moved on
-    for writer in writers:
-        writer.add_text("provenance", "|what|value|\n|-|-|\n" + "\n".join(f"|{key}|{value}|" for key, value in
-                                                                           run_provenance.items()), global_step)
-
-    # SIGTERM, or SIGUSR1 (what SLURM sends before a time limit with --signal): finish this iteration,
-    # write the checkpoint and stop, so that --resume loses nothing.
-    stop_signals = []
-    for stop in (signal.SIGTERM, signal.SIGUSR1):
-        signal.signal(stop, lambda number, frame: stop_signals.append(signal.Signals(number).name))
-
-    start_step, start_time = global_step, time.time()
-    last_print = start_time
-    recent_returns = [deque(maxlen=10) for _ in seeds]
-    raw_obs, _ = envs.reset(seed=[seed + global_step + env_idx for seed in seeds for env_idx in range(num_envs)])
-    raw_obs = raw_obs.reshape(num_seeds, num_envs, obs_dim)
-    obs_rms.update(raw_obs)
-    next_obs = normalize(raw_obs)
-
-    stage = None
-    for iteration in range(first_iteration, num_iterations + 1):
-        if args.schedule != "direct" and exploration_weight(global_step, args) != stage:  # say what this stage rewards
-            stage = exploration_weight(global_step, args)
-            explored = {"rnd": "r_ext + r_exp (RND)", "none": "r_ext alone", "random": "r_ext, uniformly random actions"}
-            print(f"step {global_step}: " + (f"exploration stage (nu = 1): reward {explored[args.explore_mode]}"
-                                             if stage == 1.0 else "self-imitation stage (nu = 0): reward r_im = -log D(s, a)"),
-                  flush=True)
-        if args.anneal_lr:
-            optimizer.param_groups[0]["lr"] = (1.0 - (iteration - 1.0) / num_iterations) * args.learning_rate
-        actor = agent.numpy_actor()
-        bootstrap_buf[:] = False
-
-        for step in range(args.num_steps):
-            nu_buf[step] = exploration_weight(global_step, args)  # global_step: the transitions before this one
-            global_step += num_envs
-            obs_buf[step] = next_obs
-            raw_obs_buf[step] = raw_obs
-            action = sample_action(actor, next_obs, rngs)
-            policy_acted_buf[step] = not (args.explore_mode == "random" and nu_buf[step, 0, 0] == 1.0)
-            if not policy_acted_buf[step, 0, 0]:  # "random exp" (Fig. 4): uniformly random actions while exploring
-                action = np.stack([rng.uniform(act_low, act_high, (num_envs, act_dim)) for rng in rngs]).astype(np.float32)
-            actions_buf[step] = action  # stored unclipped: the log-prob is of what the policy sampled
-            env_actions_buf[step] = np.clip(action, act_low, act_high)
-            raw_obs, reward, terminations, truncations, infos = envs.step(
-                env_actions_buf[step].reshape(num_seeds * num_envs, act_dim))
-            rewards_buf[step] = reward.reshape(num_seeds, num_envs)
-            dones_buf[step] = (terminations | truncations).reshape(num_seeds, num_envs)
-            terminations_buf[step] = terminations.reshape(num_seeds, num_envs)
-            raw_obs = raw_obs.reshape(num_seeds, num_envs, obs_dim)
-            next_raw_obs_buf[step] = raw_obs
-            obs_rms.update(raw_obs)
-            next_obs = normalize(raw_obs)
-
-            if dones_buf[step].any():
-                for env_idx in np.flatnonzero(dones_buf[step]):  # (seed, env) in row-major order, as in envs
-                    next_raw_obs_buf[step].reshape(-1, obs_dim)[env_idx] = infos["final_obs"][env_idx]
-                bootstrap_buf[step] = truncation_bootstraps(terminations, truncations,
-                                                            args.episodic).reshape(num_seeds, num_envs)
-                if bootstrap_buf[step].any():
-                    final_obs = np.stack([obs if obs is not None else np.zeros(obs_dim) for obs in infos["final_obs"]])
-                    final_obs_buf[step] = normalize(final_obs.reshape(num_seeds, num_envs, obs_dim))
-                episode = infos["final_info"]["episode"]
-                for env_idx in np.flatnonzero(infos["final_info"]["_episode"]):
-                    seed_index = env_idx // num_envs
-                    episode_return_buf[step, seed_index, env_idx % num_envs] = episode["r"][env_idx]
-                    recent_returns[seed_index].append(float(episode["r"][env_idx]))
-                    writers[seed_index].add_scalar("charts/episodic_return", episode["r"][env_idx], global_step)
-                    writers[seed_index].add_scalar("charts/episodic_length", episode["l"][env_idx], global_step)
-
-        # The exploration bonus of the whole rollout in one batch (as in ppo_rnd.py); the predictor trains in
-        # both stages, so that the bonus is current when exploration resumes.
-        seed_next_raw_obs = seed_major(next_raw_obs_buf)
-        rnd_obs_rms.update(seed_next_raw_obs)
-        rnd_inputs = rnd_input(seed_next_raw_obs, rnd_obs_rms)
-        raw_bonus = rnd_bonus(rnd_predictor, rnd_target, rnd_inputs).numpy()
-        raw_bonus = raw_bonus.reshape(num_seeds, args.num_steps, num_envs).transpose(1, 0, 2)
-        exploration = exploration_scaler(raw_bonus.astype(np.float64), terminations_buf)
-
-        # The imitation bonus (as in ppo_gasil.py), in GASIL's order: the buffer takes the episodes that
-        # finished, then D trains (in both stages, so that it tracks the current policy), then it gives the bonus.
-        was_empty = [not buffer.episodes for buffer in buffers]
-        for seed_index, buffer in enumerate(buffers):
-            for env_idx in range(num_envs):
-                for last_step, episode_obs, episode_actions in finished_episodes(
-                        unfinished[seed_index][env_idx], raw_obs_buf[:, seed_index, env_idx],
-                        env_actions_buf[:, seed_index, env_idx], dones_buf[:, seed_index, env_idx]):
-                    buffer.offer(episode_return_buf[last_step, seed_index, env_idx], episode_obs, episode_actions)
-            if not buffer.episodes and iteration == 1:
-                print(f"seed {seeds[seed_index]}: buffer empty: no imitation bonus and no discriminator training "
-                      "until an episode ends")
-            elif buffer.episodes and was_empty[seed_index]:
-                in_use = args.schedule == "direct" or nu_buf[-1, 0, 0] == 0.0
-                print(f"step {global_step}: seed {seeds[seed_index]}'s buffer holds its first episode; D trains on it"
-                      + ("; imitation bonus on" if in_use else ", but r_im is not used in the exploration stage"))
-        imitation = np.zeros_like(rewards_buf)
-        disc_figures = np.full((3, num_seeds), np.nan)
-        if any(buffer.episodes for buffer in buffers):
-            policy_obs = torch.from_numpy(normalize(seed_major(raw_obs_buf)))
-            policy_actions = torch.from_numpy(seed_major(env_actions_buf))
-            buffer_obs = [torch.from_numpy(normalize(buffer.obs[None], rows=slice(k, k + 1))[0]) if buffer.episodes
-                          else None for k, buffer in enumerate(buffers)]
-            disc_figures = train_discriminator(
-                disc, disc_optimizer, disc_params, disc_grad, policy_obs, policy_actions, buffer_obs,
-                [torch.from_numpy(buffer.actions) if buffer.episodes else None for buffer in buffers],
-                args.disc_epochs, args.disc_num_minibatches, generators)
-            bonus = imitation_bonus(disc, policy_obs, policy_actions).numpy().astype(np.float64)
-            imitation = bonus.reshape(num_seeds, args.num_steps, num_envs).transpose(1, 0, 2).copy()
-            imitation[:, [not buffer.episodes for buffer in buffers]] = 0.0  # no buffer yet, no bonus
-        scaled_imitation = imitation.copy()
-        for seed_index, (buffer, imitation_scaler) in enumerate(zip(buffers, imitation_scalers)):
-            if buffer.episodes:
-                scaled_imitation[:, seed_index:seed_index + 1] = imitation_scaler(
-                    imitation[:, seed_index:seed_index + 1], terminations_buf[:, seed_index:seed_index + 1])
-        scaled_rewards = mix_rewards(reward_scaler(rewards_buf, terminations_buf), exploration, scaled_imitation, nu_buf, args)
-
-        # Values and log-probs of the whole rollout in one batch, from the networks that acted; each
-        # seed's batch is its (steps x envs) transitions in time order.
-        b_obs = torch.from_numpy(seed_major(obs_buf))
-        b_actions = torch.from_numpy(seed_major(actions_buf))
-        with torch.no_grad():
-            b_logprobs = agent.log_prob(b_obs, b_actions)
-            values = agent.get_value(b_obs).numpy().reshape(num_seeds, args.num_steps, num_envs)
-            values = values.transpose(1, 0, 2).astype(np.float64)
-            next_value = agent.get_value(torch.from_numpy(next_obs)).numpy().astype(np.float64)
-            if bootstrap_buf.any():
-                final_values = agent.get_value(torch.from_numpy(seed_major(final_obs_buf))).numpy()
-                final_values = final_values.reshape(num_seeds, args.num_steps, num_envs).transpose(1, 0, 2)
-                scaled_rewards[bootstrap_buf] += args.gamma * final_values[bootstrap_buf]
-
-        advantages = compute_advantages(scaled_rewards, values, next_value, dones_buf, args.gamma, args.gae_lambda)
-        check_finite("advantages", advantages, global_step)
-        returns = advantages + values
-
-        b_advantages = torch.from_numpy(seed_major(advantages).astype(np.float32))
-        b_returns = torch.from_numpy(seed_major(returns).astype(np.float32))
-        b_values = torch.from_numpy(seed_major(values).astype(np.float32))
-
-        # Optimise the clipped surrogate (PPO paper's Eq. 7) and the clipped value loss; each seed's loss
-        # is its own mean over its own minibatch, and their sum gives each seed its own gradient. Only the
-        # transitions the policy chose count (random mode's random actions are left out: see the module
-        # docstring); the stage, and so this set, is the same for every seed.
-        policy_idx = torch.from_numpy(np.flatnonzero(policy_acted_buf[:, 0].reshape(-1)))
-        minibatch_size = len(policy_idx) // args.num_minibatches
-        each_seed = torch.arange(num_seeds).unsqueeze(1)  # indexes (S, batch) with perm
-        updating, all_updating = torch.ones(num_seeds, dtype=torch.bool), True  # False once a seed's target-KL stop is hit
-        clipped_fraction, epochs_done = torch.zeros(num_seeds), torch.zeros(num_seeds)
-        logged = {}  # each seed's figures of the last minibatch it trained on, as CleanRL logs them
-        for _ in range(args.update_epochs if minibatch_size else 0):  # none if every action was random
-            # Shuffle once per epoch; the minibatches are then contiguous slices (views, no copies).
-            perm = policy_idx[torch.stack([torch.randperm(len(policy_idx), generator=generator) for generator in generators])]
-            e_obs, e_actions, e_logprobs = b_obs[each_seed, perm], b_actions[each_seed, perm], b_logprobs[each_seed, perm]
-            e_advantages, e_returns, e_values = (b_advantages[each_seed, perm], b_returns[each_seed, perm],
-                                                 b_values[each_seed, perm])
-            ratios = []  # detached, for the clip fraction, counted once per epoch
-            for start in range(0, minibatch_size * args.num_minibatches, minibatch_size):
-                mb = slice(start, start + minibatch_size)
-                logratio = agent.log_prob(e_obs[:, mb], e_actions[:, mb]) - e_logprobs[:, mb]
-                ratio = logratio.exp()
-                ratios.append(ratio.detach())
-
-                mb_advantages = e_advantages[:, mb]
-                if args.norm_adv:
-                    mb_advantages = ((mb_advantages - mb_advantages.mean(1, keepdim=True))
-                                     / (mb_advantages.std(1, keepdim=True) + 1e-8))
-                pg_loss = torch.max(-mb_advantages * ratio,
-                                    -mb_advantages * torch.clamp(ratio, 1 - args.clip_coef, 1 + args.clip_coef)).mean(1)
-
-                new_value = agent.get_value(e_obs[:, mb])
-                if args.clip_vloss:
-                    v_clipped = e_values[:, mb] + torch.clamp(new_value - e_values[:, mb], -args.clip_coef, args.clip_coef)
-                    v_loss = 0.5 * torch.max((new_value - e_returns[:, mb]).pow(2),
-                                             (v_clipped - e_returns[:, mb]).pow(2)).mean(1)
-                else:
-                    v_loss = 0.5 * (new_value - e_returns[:, mb]).pow(2).mean(1)
-
-                entropy = agent.entropy()
-                loss = pg_loss - args.ent_coef * entropy + args.vf_coef * v_loss
-                flat_grad.zero_()
-                loss.sum().backward()
-                clip_grad_norms(flat_grad, args.max_grad_norm)
-                if not all_updating:  # Adam skips a seed whose target-KL stop was hit
-                    for seed_param, seed_updating in zip(seed_params, updating.tolist()):
-                        seed_param.grad = seed_param.grad if seed_updating else None
-                optimizer.step()
-                if not all_updating:
-                    for seed_param, grad_row in zip(seed_params, flat_grad):
-                        seed_param.grad = grad_row
-
-            with torch.no_grad():  # of the epoch's last minibatch, as CleanRL logs and checks it
-                approx_kl = ((ratio - 1) - logratio).mean(1)  # http://joschu.net/blog/kl-approx.html
-                for name, value in (("policy_loss", pg_loss), ("value_loss", v_loss), ("entropy", entropy),
-                                    ("approx_kl", approx_kl)):
-                    logged[name] = torch.where(updating, value.detach(), logged.get(name, value.detach()))
-                clipped_fraction += ((torch.cat(ratios, 1) - 1.0).abs() > args.clip_coef).float().mean(1) * updating
-                epochs_done += updating
-            if args.target_kl is not None:
-                updating &= logged["approx_kl"] <= args.target_kl
-                all_updating = bool(updating.all())
-                if not updating.any():
-                    break
-        if logged:  # the policy was updated
-            clipfrac = clipped_fraction / epochs_done
-            check_finite("loss", [logged["policy_loss"].numpy(), logged["value_loss"].numpy()], global_step)
-        check_finite("parameters", [p.detach().numpy() for p in seed_params], global_step)
-        rnd_loss = train_predictor(rnd_predictor, rnd_target, rnd_optimizer, rnd_inputs, args.update_epochs,
-                                   args.rnd_num_minibatches, args.update_proportion, generators)
-        check_finite("RND loss", rnd_loss, global_step)
-
-        sps = int((global_step - start_step) / (time.time() - start_time))
-        for seed_index, writer in enumerate(writers):
-            var_returns = np.var(returns[:, seed_index])
-            explained_var = (np.nan if var_returns == 0 else
-                             1 - np.var(returns[:, seed_index] - values[:, seed_index]) / var_returns)
-            writer.add_scalar("charts/learning_rate", optimizer.param_groups[0]["lr"], global_step)
-            if logged:
-                for name in ("value_loss", "policy_loss", "entropy", "approx_kl"):
-                    writer.add_scalar(f"losses/{name}", logged[name][seed_index].item(), global_step)
-                writer.add_scalar("losses/clipfrac", clipfrac[seed_index].item(), global_step)
-            writer.add_scalar("losses/explained_variance", explained_var, global_step)
-            writer.add_scalar("charts/SPS", sps, global_step)
-            writer.add_scalar("charts/intrinsic_reward_raw", raw_bonus[:, seed_index].mean(), global_step)
-            writer.add_scalar("charts/intrinsic_reward", exploration[:, seed_index].mean(), global_step)
-            writer.add_scalar("losses/rnd_loss", rnd_loss[seed_index], global_step)
-            if args.schedule != "direct":  # direct has no stages
-                writer.add_scalar("charts/nu", nu_buf[:, seed_index].mean(), global_step)  # the rollout's fraction of exploration
-            buffer = buffers[seed_index]
-            if buffer.episodes:
-                for name, value in zip(("disc_loss", "disc_accuracy_policy", "disc_accuracy_buffer"),
-                                       disc_figures[:, seed_index]):
-                    writer.add_scalar(f"losses/{name}", value, global_step)
-                writer.add_scalar("charts/buffer_return_min", min(buffer.returns), global_step)
-                writer.add_scalar("charts/buffer_return_max", max(buffer.returns), global_step)
-            writer.add_scalar("charts/buffer_size", len(buffer.episodes), global_step)
-            writer.add_scalar("charts/imitation_reward", imitation[:, seed_index].mean(), global_step)
-            writer.flush()  # an interrupted run keeps every finished iteration's curve
-        if iteration % args.save_every == 0 or iteration == num_iterations or stop_signals:
-            save_checkpoints(run_dirs, [{
-                "script": "ee_ppo", "args": vars(args), "run_names": [os.path.basename(d) for d in run_dirs],
-                "provenance": run_provenance,
-                "seed": seeds[k], "iteration": iteration, "global_step": global_step,
-                "agent": seed_rows(agent.state_dict(), k),
-                "optimizer": optimizer.state[seed_params[k]], "obs_rms": obs_rms.state_dict(k),
-                "reward_rms": reward_scaler.return_rms.state_dict(k), "torch_rng": generators[k].get_state(),
-                "numpy_rng": rngs[k].bit_generator.state,
-                "disc": seed_rows(disc.state_dict(), k), "disc_optimizer": disc_optimizer.state[disc_params[k]],
-                "buffer": buffers[k].state_dict(), "imitation_rms": imitation_scalers[k].return_rms.state_dict(0),
-                "rnd_predictor": seed_rows(rnd_predictor.state_dict(), k), "rnd_target": seed_rows(rnd_target.state_dict(), k),
-                "rnd_optimizer": rnd_optimizer.state[rnd_params[k]], "rnd_obs_rms": rnd_obs_rms.state_dict(k),
-                "exploration_rms": exploration_scaler.return_rms.state_dict(k)}
-                for k in range(num_seeds)])
-
-        if time.time() - last_print >= 10 or iteration in (1, num_iterations):
-            last_print = time.time()
-            mean_return = " ".join(f"{np.mean(r):9.1f}" if r else "      n/a" for r in recent_returns)
-            eta = (args.total_timesteps - global_step) / max(sps, 1)
-            print(f"step {global_step:>9}/{args.total_timesteps}  return(last 10) {mean_return}  "
-                  f"SPS {sps:5d}  ETA {eta / 60:6.1f} min", flush=True)
-        if stop_signals and iteration < num_iterations:
-            envs.close()
-            sys.exit(f"error: stopped by {stop_signals[0]} at step {global_step}, its checkpoint written: continue "
-                     f"with --resume {run_dirs[0]}")
-
-    envs.close()
-    for writer in writers:
-        writer.close()
 
 
 if __name__ == "__main__":

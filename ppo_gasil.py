@@ -6,8 +6,11 @@ pairs (label 1) from the buffer's (label 0), Eq. (4); the policy is rewarded for
 best past episodes: r = r_ext - alpha * log D(s, a), Eq. (6).
 
 One file, read top to bottom, in the style of CleanRL's ``ppo_continuous_action.py``: the arguments,
-the env factory, the buffer and networks, then the loop (rollout -> buffer -> discriminator -> bonus
--> GAE -> clipped-surrogate updates). Its PPO core is ppo.py's, word for word.
+the env factory, the PPO core, the GASIL pieces (buffer, discriminator, bonus), then the loop (rollout ->
+buffer -> discriminator -> bonus -> reward -> GAE -> clipped-surrogate updates). Its PPO core is
+ppo.py's, word for word (tests/test_consistency.py checks it, the advantage and update blocks of the
+loop included). The run plumbing (argument checks, run
+directories, logging, checkpoints and resume) is fenced off at the end of the file, below the loop.
 
 Where the paper is silent we follow GASIL's algorithm and say so at the line: each iteration first
 updates the buffer with the episodes that finished, then trains D, then computes the bonus of the
@@ -52,6 +55,7 @@ import sys
 import time
 import warnings
 from collections import deque
+from contextlib import contextmanager
 from dataclasses import dataclass
 from functools import partial
 
@@ -140,44 +144,7 @@ class Args:
     """discriminator minibatches per epoch; each pairs policy samples with as many buffer samples"""
 
 
-def check_args(args: Args) -> None:
-    """Stop with a one-line error naming the first bad value, before anything is built."""
-    for flag in ("total_timesteps", "num_envs", "num_steps", "num_minibatches", "update_epochs",
-                 "torch_threads", "save_every", "learning_rate", "clip_coef", "max_grad_norm", "num_seeds",
-                 "buffer_size", "disc_lr", "disc_epochs", "disc_num_minibatches"):
-        if not getattr(args, flag) > 0:
-            sys.exit(f"error: --{flag.replace('_', '-')} must be > 0, got {getattr(args, flag)}")
-    for flag in ("ent_coef", "vf_coef", "gasil_alpha"):
-        if not getattr(args, flag) >= 0:
-            sys.exit(f"error: --{flag.replace('_', '-')} must be >= 0, got {getattr(args, flag)}")
-    if args.seed < 0:
-        sys.exit(f"error: --seed must be >= 0, got {args.seed}")
-    if args.track and args.num_seeds > 1:
-        sys.exit(f"error: --track logs one W&B run per process; it needs --num-seeds 1, got {args.num_seeds}")
-    if not args.exp_name or "/" in args.exp_name:
-        sys.exit(f"error: --exp-name {args.exp_name!r} must be a non-empty name without '/'")
-    if not 0 < args.gamma <= 1:
-        sys.exit(f"error: --gamma must be in (0, 1], got {args.gamma}")
-    if not 0 <= args.gae_lambda <= 1:
-        sys.exit(f"error: --gae-lambda must be in [0, 1], got {args.gae_lambda}")
-    if args.target_kl is not None and not args.target_kl > 0:
-        sys.exit(f"error: --target-kl must be > 0, got {args.target_kl}")
-    batch_size = args.num_envs * args.num_steps
-    if args.disc_num_minibatches > batch_size:
-        sys.exit(f"error: --disc-num-minibatches {args.disc_num_minibatches} is more than the batch "
-                 f"(--num-envs x --num-steps = {batch_size})")
-    if batch_size % args.num_minibatches:
-        sys.exit(f"error: the batch (--num-envs x --num-steps = {batch_size}) is not divisible by "
-                 f"--num-minibatches {args.num_minibatches}")
-    if args.total_timesteps < batch_size:
-        sys.exit(f"error: --total-timesteps {args.total_timesteps} is less than one rollout "
-                 f"(--num-envs x --num-steps = {batch_size})")
-    if args.env not in gym.registry:
-        close = difflib.get_close_matches(args.env, list(gym.registry), n=3, cutoff=0.6)
-        hint = f"; did you mean {' or '.join(close)}?" if close else "; see gymnasium.registry for ids"
-        sys.exit(f"error: unknown --env {args.env!r}{hint}")
-
-
+# ======== Environments ============================================================================
 def make_env(env_id: str, episodic: bool):
     def thunk():
         env = gym.make(env_id)
@@ -190,17 +157,22 @@ def make_env(env_id: str, episodic: bool):
     return thunk
 
 
-def check_spaces(envs: gym.vector.VectorEnv, env_id: str) -> None:
-    """This agent is for continuous control: a flat Box observation and a Box action."""
-    obs_space, act_space = envs.single_observation_space, envs.single_action_space
-    if not isinstance(act_space, gym.spaces.Box):
-        sys.exit(f"error: --env {env_id} has a {type(act_space).__name__} action space; only Box "
-                 "(continuous) actions are supported")
-    if not (isinstance(obs_space, gym.spaces.Box) and len(obs_space.shape) == 1):
-        sys.exit(f"error: --env {env_id} has observation space {obs_space}; only flat Box "
-                 "observations are supported")
+def make_envs(env_id: str, episodic: bool, num_envs: int) -> gym.vector.SyncVectorEnv:
+    """All the seeds' envs in one vector env: env j of seed k is env k * (envs per seed) + j.
+
+    SAME_STEP autoreset: the step that ends an episode already returns the next episode's first
+    observation (the last one is in infos["final_obs"]), so no dummy cross-episode transition exists.
+    """
+    try:
+        envs = gym.vector.SyncVectorEnv([make_env(env_id, episodic) for _ in range(num_envs)],
+                                        autoreset_mode=gym.vector.AutoresetMode.SAME_STEP, copy=False)
+    except gym.error.Error as error:  # e.g. a registered task whose dependencies are not installed
+        sys.exit(f"error: --env {env_id} cannot be made: {str(error).splitlines()[0]}")
+    check_spaces(envs, env_id)
+    return envs
 
 
+# ======== The PPO core (the same words in every agent script) =====================================
 class RunningMeanStd:
     """Running mean and variance of one stream per seed, merged batch by batch (the batch form of
     Welford's update: the same statistics as Gymnasium's normalisation wrappers, in fewer numpy calls).
@@ -273,59 +245,6 @@ class ReturnScaler:
             sums[step] = self.discounted_sum
         self.return_rms.update(sums.transpose(1, 0, 2).reshape(sums.shape[1], -1))
         return rewards / np.sqrt(self.return_rms.var + 1e-8)[:, None]
-
-
-class TopKBuffer:
-    """GASIL's good-trajectory buffer B (Sec. 3.2): the k best complete episodes seen so far, ranked by
-    their external return R = sum_t r_ext (Sec. 4: never by a bonus), each stored as its (s, a) pairs.
-
-    A new episode enters a full buffer only if it beats the worst one held, which it replaces (among
-    episodes tied for worst, the oldest); so an episode that only ties the worst does not enter. Memory
-    is bounded by k x the longest episode.
-    """
-
-    def __init__(self, k: int):
-        self.k = k
-        self.episodes: list[tuple[float, np.ndarray, np.ndarray]] = []  # (return, obs, actions)
-        self.obs = self.actions = None  # all held pairs, concatenated for sampling
-
-    def offer(self, episode_return: float, obs: np.ndarray, actions: np.ndarray) -> bool:
-        if len(self.episodes) == self.k:
-            worst = min(range(self.k), key=lambda i: self.episodes[i][0])  # first minimum = oldest
-            if not episode_return > self.episodes[worst][0]:
-                return False
-            del self.episodes[worst]
-        self.episodes.append((float(episode_return), obs.astype(np.float32), actions.astype(np.float32)))
-        self.obs = np.concatenate([episode_obs for _, episode_obs, _ in self.episodes])
-        self.actions = np.concatenate([episode_actions for _, _, episode_actions in self.episodes])
-        return True
-
-    @property
-    def returns(self) -> list[float]:
-        return [episode_return for episode_return, _, _ in self.episodes]
-
-    def state_dict(self) -> dict:
-        return {"episodes": [(episode_return, torch.from_numpy(obs), torch.from_numpy(actions))
-                             for episode_return, obs, actions in self.episodes]}
-
-    def load_state_dict(self, state: dict) -> None:
-        self.episodes = []
-        for episode_return, obs, actions in state["episodes"]:  # oldest first, so ties still go as before
-            self.offer(episode_return, obs.numpy(), actions.numpy())
-
-
-def finished_episodes(unfinished: list, obs: np.ndarray, actions: np.ndarray, dones: np.ndarray):
-    """Cut one env's rollout (steps first) at its episode ends and yield (last step, obs, actions) of each
-    complete episode. `unfinished` holds the pieces of the episode that earlier rollouts left open: it is
-    stitched in front of this rollout's first episode, and this rollout's open tail is left in it."""
-    start = 0
-    for end in np.flatnonzero(dones) + 1:
-        unfinished.append((obs[start:end], actions[start:end]))
-        yield end - 1, np.concatenate([o for o, _ in unfinished]), np.concatenate([a for _, a in unfinished])
-        unfinished.clear()
-        start = end
-    if start < len(dones):
-        unfinished.append((obs[start:].copy(), actions[start:].copy()))  # the rollout buffers get reused
 
 
 def layer_init(layer: nn.Linear, generator: torch.Generator, std: float = np.sqrt(2), bias_const: float = 0.0) -> nn.Linear:
@@ -426,16 +345,6 @@ def flatten_parameters(module: nn.Module) -> tuple[list[nn.Parameter], torch.Ten
     return seed_params, grad
 
 
-def seed_rows(state: dict, seed_index: int) -> dict:
-    """One seed's rows of a state_dict whose tensors all have a leading seed axis: what a 1-seed run saves."""
-    return {name: tensor[seed_index:seed_index + 1].clone() for name, tensor in state.items()}
-
-
-def stacked_rows(states: list[dict]) -> dict:
-    """The seeds' state_dicts (seed_rows of each), stacked back along the seed axis."""
-    return {name: torch.cat([state[name] for state in states]) for name in states[0]}
-
-
 def clip_grad_norms(grad: torch.Tensor, max_norm: float) -> None:
     """Scale each seed's gradient (a row of the flat gradient) to a norm of at most max_norm, as
     nn.utils.clip_grad_norm_ does for one: per seed, never one norm over all the seeds."""
@@ -457,6 +366,105 @@ def sample_action(actor: list[np.ndarray], obs: np.ndarray, rngs: list[np.random
 def seed_major(rollout: np.ndarray) -> np.ndarray:
     """A (steps, S, envs, ...) rollout as (S, steps * envs, ...): each seed's batch, in time order."""
     return np.ascontiguousarray(np.swapaxes(rollout, 0, 1).reshape(rollout.shape[1], -1, *rollout.shape[3:]))
+
+
+def truncation_bootstraps(terminations: np.ndarray, truncations: np.ndarray, episodic: bool) -> np.ndarray:
+    """Which finished episodes bootstrap their value target from V(last observation).
+
+    Dense task: a time-limit truncation cut the episode, it did not finish it, so the value of the last
+    observation is bootstrapped (Pardo et al. 2018, "Time Limits in RL"; CleanRL treats truncation as
+    termination). Episodic task: the time limit is part of the reward's definition (the sum is paid at
+    truncation and nothing after it), so truncation is a true end and bootstrapping would add a return
+    that the task never pays: there, truncation is termination.
+    """
+    if episodic:
+        return np.zeros_like(truncations)
+    return truncations & ~terminations
+
+
+def compute_advantages(rewards: np.ndarray, values: np.ndarray, next_value: np.ndarray, dones: np.ndarray,
+                       gamma: float, gae_lambda: float) -> np.ndarray:
+    """Generalised advantage estimation (Schulman et al. 2016) over a (steps, envs) rollout.
+
+    dones[t] marks that the episode ended at step t (the next observation starts a new one);
+    next_value is V of the observation that follows the rollout. Any axes after the first (seeds, envs)
+    are independent streams.
+    """
+    advantages = np.zeros_like(rewards)
+    last_gae = np.zeros(rewards.shape[1:])
+    for step in reversed(range(rewards.shape[0])):
+        following_value = next_value if step == rewards.shape[0] - 1 else values[step + 1]
+        nonterminal = 1.0 - dones[step]
+        delta = rewards[step] + gamma * following_value * nonterminal - values[step]
+        last_gae = delta + gamma * gae_lambda * nonterminal * last_gae
+        advantages[step] = last_gae
+    return advantages
+
+
+# ======== GASIL: the top-k buffer B, the discriminator D and the imitation bonus r_im = -log D(s, a) (Sec. 3.2) ====
+class TopKBuffer:
+    """GASIL's good-trajectory buffer B (Sec. 3.2): the k best complete episodes seen so far, ranked by
+    their external return R = sum_t r_ext (Sec. 4: never by a bonus), each stored as its (s, a) pairs.
+
+    A new episode enters a full buffer only if it beats the worst one held, which it replaces (among
+    episodes tied for worst, the oldest); so an episode that only ties the worst does not enter. Memory
+    is bounded by k x the longest episode.
+    """
+
+    def __init__(self, k: int):
+        self.k = k
+        self.episodes: list[tuple[float, np.ndarray, np.ndarray]] = []  # (return, obs, actions)
+        self.obs = self.actions = None  # all held pairs, concatenated for sampling
+
+    def offer(self, episode_return: float, obs: np.ndarray, actions: np.ndarray) -> bool:
+        if len(self.episodes) == self.k:
+            worst = min(range(self.k), key=lambda i: self.episodes[i][0])  # first minimum = oldest
+            if not episode_return > self.episodes[worst][0]:
+                return False
+            del self.episodes[worst]
+        self.episodes.append((float(episode_return), obs.astype(np.float32), actions.astype(np.float32)))
+        self.obs = np.concatenate([episode_obs for _, episode_obs, _ in self.episodes])
+        self.actions = np.concatenate([episode_actions for _, _, episode_actions in self.episodes])
+        return True
+
+    @property
+    def returns(self) -> list[float]:
+        return [episode_return for episode_return, _, _ in self.episodes]
+
+    def state_dict(self) -> dict:
+        return {"episodes": [(episode_return, torch.from_numpy(obs), torch.from_numpy(actions))
+                             for episode_return, obs, actions in self.episodes]}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.episodes = []
+        for episode_return, obs, actions in state["episodes"]:  # oldest first, so ties still go as before
+            self.offer(episode_return, obs.numpy(), actions.numpy())
+
+
+def finished_episodes(unfinished: list, obs: np.ndarray, actions: np.ndarray, dones: np.ndarray):
+    """Cut one env's rollout (steps first) at its episode ends and yield (last step, obs, actions) of each
+    complete episode. `unfinished` holds the pieces of the episode that earlier rollouts left open: it is
+    stitched in front of this rollout's first episode, and this rollout's open tail is left in it."""
+    start = 0
+    for end in np.flatnonzero(dones) + 1:
+        unfinished.append((obs[start:end], actions[start:end]))
+        yield end - 1, np.concatenate([o for o, _ in unfinished]), np.concatenate([a for _, a in unfinished])
+        unfinished.clear()
+        start = end
+    if start < len(dones):
+        unfinished.append((obs[start:].copy(), actions[start:].copy()))  # the rollout buffers get reused
+
+
+def fill_buffers(buffers: list[TopKBuffer], unfinished: list[list[list]], raw_obs: np.ndarray, env_actions: np.ndarray,
+                 dones: np.ndarray, episode_returns: np.ndarray) -> None:
+    """Offer each seed's buffer every episode that finished in this (steps, S, envs) rollout, with its
+    external return R (GASIL's order: the buffer takes them first, then D trains, then it gives r_im)."""
+    for seed_index, buffer in enumerate(buffers):
+        for env_idx in range(dones.shape[2]):
+            for last_step, episode_obs, episode_actions in finished_episodes(
+                    unfinished[seed_index][env_idx], raw_obs[:, seed_index, env_idx],
+                    env_actions[:, seed_index, env_idx], dones[:, seed_index, env_idx]):
+                buffer.offer(episode_returns[last_step, seed_index, env_idx], episode_obs, episode_actions)
 
 
 class Discriminator(nn.Module):
@@ -526,37 +534,399 @@ def train_discriminator(disc: Discriminator, optimizer: torch.optim.Optimizer, d
     return figures
 
 
-def truncation_bootstraps(terminations: np.ndarray, truncations: np.ndarray, episodic: bool) -> np.ndarray:
-    """Which finished episodes bootstrap their value target from V(last observation).
+def imitation_bonuses(disc: Discriminator, disc_optimizer: torch.optim.Optimizer, disc_params: list[nn.Parameter],
+                      disc_grad: torch.Tensor, buffers: list[TopKBuffer], raw_obs: np.ndarray, env_actions: np.ndarray,
+                      normalize, epochs: int, num_minibatches: int,
+                      generators: list[torch.Generator]) -> tuple[np.ndarray, np.ndarray]:
+    """Train each seed's D on its rollout's pairs against its buffer's, then give the raw r_im of the
+    (steps, S, envs) rollout (0 for a seed whose buffer is still empty), and D's figures (3, S)."""
+    steps, num_seeds, num_envs = raw_obs.shape[:3]
+    raw_r_im = np.zeros((steps, num_seeds, num_envs))
+    disc_figures = np.full((3, num_seeds), np.nan)
+    if any(buffer.episodes for buffer in buffers):
+        policy_obs = torch.from_numpy(normalize(seed_major(raw_obs)))
+        policy_actions = torch.from_numpy(seed_major(env_actions))
+        buffer_obs = [torch.from_numpy(normalize(buffer.obs[None], rows=slice(k, k + 1))[0]) if buffer.episodes
+                      else None for k, buffer in enumerate(buffers)]
+        disc_figures = train_discriminator(
+            disc, disc_optimizer, disc_params, disc_grad, policy_obs, policy_actions, buffer_obs,
+            [torch.from_numpy(buffer.actions) if buffer.episodes else None for buffer in buffers],
+            epochs, num_minibatches, generators)
+        bonus = imitation_bonus(disc, policy_obs, policy_actions).numpy().astype(np.float64)
+        raw_r_im = bonus.reshape(num_seeds, steps, num_envs).transpose(1, 0, 2).copy()
+        raw_r_im[:, [not buffer.episodes for buffer in buffers]] = 0.0  # no buffer yet, no bonus
+    return raw_r_im, disc_figures
 
-    Dense task: a time-limit truncation cut the episode, it did not finish it, so the value of the last
-    observation is bootstrapped (Pardo et al. 2018, "Time Limits in RL"; CleanRL treats truncation as
-    termination). Episodic task: the time limit is part of the reward's definition (the sum is paid at
-    truncation and nothing after it), so truncation is a true end and bootstrapping would add a return
-    that the task never pays: there, truncation is termination.
-    """
-    if episodic:
-        return np.zeros_like(truncations)
-    return truncations & ~terminations
+
+def scale_imitation(raw_r_im: np.ndarray, imitation_scalers: list[ReturnScaler], buffers: list[TopKBuffer],
+                    terminations: np.ndarray) -> np.ndarray:
+    """r_im divided by its running return std, one scaler per seed: a seed's starts when its buffer does."""
+    r_im = raw_r_im.copy()
+    for seed_index, (buffer, imitation_scaler) in enumerate(zip(buffers, imitation_scalers)):
+        if buffer.episodes:
+            r_im[:, seed_index:seed_index + 1] = imitation_scaler(raw_r_im[:, seed_index:seed_index + 1],
+                                                                  terminations[:, seed_index:seed_index + 1])
+    return r_im
 
 
-def compute_advantages(rewards: np.ndarray, values: np.ndarray, next_value: np.ndarray, dones: np.ndarray,
-                       gamma: float, gae_lambda: float) -> np.ndarray:
-    """Generalised advantage estimation (Schulman et al. 2016) over a (steps, envs) rollout.
+# ======== The loop ================================================================================
+def main() -> None:
+    args, seeds, run_dirs, checkpoints = start_run("ppo_gasil")
+    num_seeds, num_envs = args.num_seeds, args.num_envs
+    batch_size = num_envs * args.num_steps  # per seed
+    minibatch_size = batch_size // args.num_minibatches
+    num_iterations = args.total_timesteps // batch_size
 
-    dones[t] marks that the episode ended at step t (the next observation starts a new one);
-    next_value is V of the observation that follows the rollout. Any axes after the first (seeds, envs)
-    are independent streams.
-    """
-    advantages = np.zeros_like(rewards)
-    last_gae = np.zeros(rewards.shape[1:])
-    for step in reversed(range(rewards.shape[0])):
-        following_value = next_value if step == rewards.shape[0] - 1 else values[step + 1]
-        nonterminal = 1.0 - dones[step]
-        delta = rewards[step] + gamma * following_value * nonterminal - values[step]
-        last_gae = delta + gamma * gae_lambda * nonterminal * last_gae
-        advantages[step] = last_gae
-    return advantages
+    random.seed(args.seed)
+    np.random.seed(args.seed)
+    torch.manual_seed(args.seed)
+    torch.set_num_threads(args.torch_threads)
+    rngs = [np.random.default_rng(seed) for seed in seeds]  # each seed's action noise
+    generators = [torch.Generator().manual_seed(seed) for seed in seeds]  # each seed's weights, then minibatches
+
+    envs = make_envs(args.env, args.episodic, num_seeds * num_envs)  # env j of seed k is env k * num_envs + j
+    obs_dim = envs.single_observation_space.shape[0]
+    act_dim = envs.single_action_space.shape[0]
+    act_low, act_high = envs.single_action_space.low, envs.single_action_space.high
+
+    agent = Agent(obs_dim, act_dim, generators)
+    seed_params, flat_grad = flatten_parameters(agent)
+    optimizer = torch.optim.Adam(seed_params, lr=args.learning_rate, eps=1e-5, fused=True)
+    disc = Discriminator(obs_dim, act_dim, generators)
+    disc_params, disc_grad = flatten_parameters(disc)
+    disc_optimizer = torch.optim.Adam(disc_params, lr=args.disc_lr, fused=True)
+    buffers = [TopKBuffer(args.buffer_size) for _ in seeds]
+    unfinished = [[[] for _ in range(num_envs)] for _ in seeds]  # per seed and env, the pieces of its open episode
+
+    # Observation normalisation (CleanRL's NormalizeObservation + clip to [-10, 10]). MuJoCo state
+    # components differ in scale by orders of magnitude; with an episodic reward the critic must
+    # regress a return that appears only at the end from these inputs, so badly scaled inputs cost more.
+    obs_rms = RunningMeanStd(num_seeds, (obs_dim,))
+    normalize = partial(obs_rms.normalize, clip=10.0)
+
+    # Reward scaling (CleanRL's NormalizeReward): see ReturnScaler. The bonus gets its own scaler, so
+    # that Eq. (6)'s alpha weighs two terms of the same scale; one per seed, as each starts when its buffer does.
+    reward_scaler = ReturnScaler(num_seeds, num_envs, args.gamma)
+    imitation_scalers = [ReturnScaler(1, num_envs, args.gamma) for _ in seeds]
+
+    rollout_shape = (args.num_steps, num_seeds, num_envs)
+    obs_buf = np.zeros((*rollout_shape, obs_dim), dtype=np.float32)
+    actions_buf = np.zeros((*rollout_shape, act_dim), dtype=np.float32)
+    rewards_buf = np.zeros(rollout_shape)
+    dones_buf = np.zeros(rollout_shape, dtype=bool)
+    terminations_buf = np.zeros(rollout_shape, dtype=bool)  # true ends only, for the reward scalers (as CleanRL's)
+    # Steps whose value target bootstraps from the value of the episode's last observation.
+    bootstrap_buf = np.zeros(rollout_shape, dtype=bool)
+    final_obs_buf = np.zeros((*rollout_shape, obs_dim), dtype=np.float32)
+    # The (s, a) pairs as the env saw them, for the buffer and the discriminator: the unnormalised
+    # observation (normalised afresh whenever D sees it, so old buffer pairs and new policy pairs are
+    # whitened alike) and the clipped action that was executed.
+    raw_obs_buf = np.zeros((*rollout_shape, obs_dim), dtype=np.float32)
+    env_actions_buf = np.zeros((*rollout_shape, act_dim), dtype=np.float32)
+    episode_return_buf = np.zeros(rollout_shape)  # R = sum r_ext, at each episode's last step
+
+    global_step, first_iteration = 0, 1
+    if checkpoints:  # everything but the envs, which start fresh episodes (the open ones are dropped)
+        with checkpoint_fit(args.resume):
+            restore_ppo(checkpoints, agent, optimizer, seed_params, obs_rms, reward_scaler.return_rms, generators, rngs)
+            restore_gasil(checkpoints, disc, disc_optimizer, disc_params, buffers)
+            for scaler, checkpoint in zip(imitation_scalers, checkpoints):
+                scaler.return_rms.load_state_dicts([checkpoint["bonus_rms"]])
+        global_step, first_iteration = checkpoints[0]["global_step"], checkpoints[0]["iteration"] + 1
+        print(f"resuming {' '.join(run_dirs)} at step {global_step}", flush=True)
+
+    writers, run_provenance = open_writers(run_dirs, vars(args), seeds, global_step, resumed=checkpoints is not None)
+    stop_signals = catch_stop_signals()
+
+    start_step, start_time = global_step, time.time()
+    last_print = start_time
+    recent_returns = [deque(maxlen=10) for _ in seeds]
+    raw_obs, _ = envs.reset(seed=[seed + global_step + env_idx for seed in seeds for env_idx in range(num_envs)])
+    raw_obs = raw_obs.reshape(num_seeds, num_envs, obs_dim)
+    obs_rms.update(raw_obs)
+    next_obs = normalize(raw_obs)
+
+    for iteration in range(first_iteration, num_iterations + 1):
+        if args.anneal_lr:
+            optimizer.param_groups[0]["lr"] = (1.0 - (iteration - 1.0) / num_iterations) * args.learning_rate
+        actor = agent.numpy_actor()
+        bootstrap_buf[:] = False
+
+        # The rollout
+        for step in range(args.num_steps):
+            global_step += num_envs
+            obs_buf[step] = next_obs
+            raw_obs_buf[step] = raw_obs
+            action = sample_action(actor, next_obs, rngs)
+            actions_buf[step] = action  # stored unclipped: the log-prob is of what the policy sampled
+            env_actions_buf[step] = np.clip(action, act_low, act_high)
+            raw_obs, reward, terminations, truncations, infos = envs.step(
+                env_actions_buf[step].reshape(num_seeds * num_envs, act_dim))
+            rewards_buf[step] = reward.reshape(num_seeds, num_envs)
+            dones_buf[step] = (terminations | truncations).reshape(num_seeds, num_envs)
+            terminations_buf[step] = terminations.reshape(num_seeds, num_envs)
+            raw_obs = raw_obs.reshape(num_seeds, num_envs, obs_dim)
+            obs_rms.update(raw_obs)
+            next_obs = normalize(raw_obs)
+
+            if dones_buf[step].any():
+                bootstrap_buf[step] = truncation_bootstraps(terminations, truncations,
+                                                            args.episodic).reshape(num_seeds, num_envs)
+                if bootstrap_buf[step].any():
+                    final_obs = np.stack([obs if obs is not None else np.zeros(obs_dim) for obs in infos["final_obs"]])
+                    final_obs_buf[step] = normalize(final_obs.reshape(num_seeds, num_envs, obs_dim))
+                episode = infos["final_info"]["episode"]
+                for env_idx in np.flatnonzero(infos["final_info"]["_episode"]):
+                    seed_index = env_idx // num_envs
+                    episode_return_buf[step, seed_index, env_idx % num_envs] = episode["r"][env_idx]
+                    recent_returns[seed_index].append(float(episode["r"][env_idx]))
+                    writers[seed_index].add_scalar("charts/episodic_return", episode["r"][env_idx], global_step)
+                    writers[seed_index].add_scalar("charts/episodic_length", episode["l"][env_idx], global_step)
+
+        # The bonus, in GASIL's order: the buffer takes the episodes that finished, then D trains, then it gives r_im
+        was_empty = [not buffer.episodes for buffer in buffers]
+        fill_buffers(buffers, unfinished, raw_obs_buf, env_actions_buf, dones_buf, episode_return_buf)
+        for seed, buffer, empty_before in zip(seeds, buffers, was_empty):
+            if not buffer.episodes and iteration == 1:
+                print(f"seed {seed}: buffer empty: no imitation bonus and no discriminator training until an episode ends")
+            elif buffer.episodes and empty_before:
+                print(f"step {global_step}: seed {seed}'s buffer holds its first episode; imitation bonus on")
+        raw_r_im, disc_figures = imitation_bonuses(disc, disc_optimizer, disc_params, disc_grad, buffers, raw_obs_buf,
+                                                   env_actions_buf, normalize, args.disc_epochs,
+                                                   args.disc_num_minibatches, generators)
+        r_im = scale_imitation(raw_r_im, imitation_scalers, buffers, terminations_buf)
+
+        # The reward: GASIL's r_ext + alpha * r_im (the modified reward of Eq. 6), each term divided by the
+        # running std of its discounted return
+        r_ext = reward_scaler(rewards_buf, terminations_buf)
+        rewards = r_ext + args.gasil_alpha * r_im
+
+        # --- values and advantages ---
+        # Values and log-probs of the whole rollout in one batch, from the networks that acted; each
+        # seed's batch is its (steps x envs) transitions in time order.
+        b_obs = torch.from_numpy(seed_major(obs_buf))
+        b_actions = torch.from_numpy(seed_major(actions_buf))
+        with torch.no_grad():
+            b_logprobs = agent.log_prob(b_obs, b_actions)
+            values = agent.get_value(b_obs).numpy().reshape(num_seeds, args.num_steps, num_envs)
+            values = values.transpose(1, 0, 2).astype(np.float64)
+            next_value = agent.get_value(torch.from_numpy(next_obs)).numpy().astype(np.float64)
+            if bootstrap_buf.any():
+                final_values = agent.get_value(torch.from_numpy(seed_major(final_obs_buf))).numpy()
+                final_values = final_values.reshape(num_seeds, args.num_steps, num_envs).transpose(1, 0, 2)
+                rewards[bootstrap_buf] += args.gamma * final_values[bootstrap_buf]
+
+        advantages = compute_advantages(rewards, values, next_value, dones_buf, args.gamma, args.gae_lambda)
+        check_finite("advantages", advantages, global_step)
+        returns = advantages + values
+
+        b_advantages = torch.from_numpy(seed_major(advantages).astype(np.float32))
+        b_returns = torch.from_numpy(seed_major(returns).astype(np.float32))
+        b_values = torch.from_numpy(seed_major(values).astype(np.float32))
+        # ---
+
+        trained_idx, num_epochs = torch.arange(batch_size), args.update_epochs  # every transition trains
+
+        # --- ppo update ---
+        # Optimise the clipped surrogate L^CLIP and the clipped value loss of the PPO paper; each seed's
+        # loss is its own mean over its own minibatch, and their sum gives each seed its own gradient.
+        each_seed = torch.arange(num_seeds).unsqueeze(1)  # indexes (S, batch) with perm
+        updating, all_updating = torch.ones(num_seeds, dtype=torch.bool), True  # False once a seed's target-KL stop is hit
+        clipped_fraction, epochs_done = torch.zeros(num_seeds), torch.zeros(num_seeds)
+        logged = {}  # each seed's figures of the last minibatch it trained on, as CleanRL logs them
+        for _ in range(num_epochs):
+            # Shuffle once per epoch; the minibatches are then contiguous slices (views, no copies).
+            perm = trained_idx[torch.stack([torch.randperm(len(trained_idx), generator=generator) for generator in generators])]
+            e_obs, e_actions, e_logprobs = b_obs[each_seed, perm], b_actions[each_seed, perm], b_logprobs[each_seed, perm]
+            e_advantages, e_returns, e_values = (b_advantages[each_seed, perm], b_returns[each_seed, perm],
+                                                 b_values[each_seed, perm])
+            ratios = []  # detached, for the clip fraction, counted once per epoch
+            for start in range(0, minibatch_size * args.num_minibatches, minibatch_size):
+                mb = slice(start, start + minibatch_size)
+                logratio = agent.log_prob(e_obs[:, mb], e_actions[:, mb]) - e_logprobs[:, mb]
+                ratio = logratio.exp()
+                ratios.append(ratio.detach())
+
+                mb_advantages = e_advantages[:, mb]
+                if args.norm_adv:
+                    mb_advantages = ((mb_advantages - mb_advantages.mean(1, keepdim=True))
+                                     / (mb_advantages.std(1, keepdim=True) + 1e-8))
+                pg_loss = torch.max(-mb_advantages * ratio,
+                                    -mb_advantages * torch.clamp(ratio, 1 - args.clip_coef, 1 + args.clip_coef)).mean(1)
+
+                new_value = agent.get_value(e_obs[:, mb])
+                if args.clip_vloss:
+                    v_clipped = e_values[:, mb] + torch.clamp(new_value - e_values[:, mb], -args.clip_coef, args.clip_coef)
+                    v_loss = 0.5 * torch.max((new_value - e_returns[:, mb]).pow(2),
+                                             (v_clipped - e_returns[:, mb]).pow(2)).mean(1)
+                else:
+                    v_loss = 0.5 * (new_value - e_returns[:, mb]).pow(2).mean(1)
+
+                entropy = agent.entropy()
+                loss = pg_loss - args.ent_coef * entropy + args.vf_coef * v_loss
+                flat_grad.zero_()
+                loss.sum().backward()
+                clip_grad_norms(flat_grad, args.max_grad_norm)
+                if not all_updating:  # Adam skips a seed whose target-KL stop was hit
+                    for seed_param, seed_updating in zip(seed_params, updating.tolist()):
+                        seed_param.grad = seed_param.grad if seed_updating else None
+                optimizer.step()
+                if not all_updating:
+                    for seed_param, grad_row in zip(seed_params, flat_grad):
+                        seed_param.grad = grad_row
+
+            with torch.no_grad():  # of the epoch's last minibatch, as CleanRL logs and checks it
+                approx_kl = ((ratio - 1) - logratio).mean(1)  # http://joschu.net/blog/kl-approx.html
+                for name, value in (("policy_loss", pg_loss), ("value_loss", v_loss), ("entropy", entropy),
+                                    ("approx_kl", approx_kl)):
+                    logged[name] = torch.where(updating, value.detach(), logged.get(name, value.detach()))
+                clipped_fraction += ((torch.cat(ratios, 1) - 1.0).abs() > args.clip_coef).float().mean(1) * updating
+                epochs_done += updating
+            if args.target_kl is not None:
+                updating &= logged["approx_kl"] <= args.target_kl
+                all_updating = bool(updating.all())
+                if not updating.any():
+                    break
+        # ---
+        check_finite("loss", [logged["policy_loss"].numpy(), logged["value_loss"].numpy()], global_step)
+        check_finite("parameters", [p.detach().numpy() for p in seed_params], global_step)
+
+        # Logging and the checkpoint
+        sps = int((global_step - start_step) / (time.time() - start_time))
+        log_ppo_update(writers, global_step, optimizer.param_groups[0]["lr"], logged, clipped_fraction, epochs_done,
+                       returns, values, sps)
+        log_gasil(writers, global_step, buffers, disc_figures, raw_r_im)
+        for writer in writers:
+            writer.flush()  # an interrupted run keeps every finished iteration's curve
+        if iteration % args.save_every == 0 or iteration == num_iterations or stop_signals:
+            save_checkpoints(run_dirs, [{
+                **run_state("ppo_gasil", vars(args), run_dirs, run_provenance, seeds[k], iteration, global_step),
+                **ppo_state(k, agent, optimizer, seed_params, obs_rms, reward_scaler.return_rms, generators[k], rngs[k]),
+                **gasil_state(k, disc, disc_optimizer, disc_params, buffers[k]),
+                "bonus_rms": imitation_scalers[k].return_rms.state_dict(0)}
+                for k in range(num_seeds)])
+        if time.time() - last_print >= 10 or iteration in (1, num_iterations):
+            last_print = time.time()
+            print_progress(global_step, args.total_timesteps, recent_returns, sps)
+        if iteration < num_iterations:
+            stop_if_signalled(stop_signals, envs, global_step, run_dirs)
+
+    envs.close()
+    for writer in writers:
+        writer.close()
+
+
+# ==================================================================================================
+# Run plumbing: argument checks, run directories, logging, checkpoints and resume. Nothing below
+# changes what the agent computes.
+# ==================================================================================================
+
+
+def check_args(args: Args) -> None:
+    """Stop with a one-line error naming the first bad value, before anything is built."""
+    for flag in ("total_timesteps", "num_envs", "num_steps", "num_minibatches", "update_epochs",
+                 "torch_threads", "save_every", "learning_rate", "clip_coef", "max_grad_norm", "num_seeds",
+                 "buffer_size", "disc_lr", "disc_epochs", "disc_num_minibatches"):
+        if not getattr(args, flag) > 0:
+            sys.exit(f"error: --{flag.replace('_', '-')} must be > 0, got {getattr(args, flag)}")
+    for flag in ("ent_coef", "vf_coef", "gasil_alpha"):
+        if not getattr(args, flag) >= 0:
+            sys.exit(f"error: --{flag.replace('_', '-')} must be >= 0, got {getattr(args, flag)}")
+    if args.seed < 0:
+        sys.exit(f"error: --seed must be >= 0, got {args.seed}")
+    if args.track and args.num_seeds > 1:
+        sys.exit(f"error: --track logs one W&B run per process; it needs --num-seeds 1, got {args.num_seeds}")
+    if not args.exp_name or "/" in args.exp_name:
+        sys.exit(f"error: --exp-name {args.exp_name!r} must be a non-empty name without '/'")
+    if not 0 < args.gamma <= 1:
+        sys.exit(f"error: --gamma must be in (0, 1], got {args.gamma}")
+    if not 0 <= args.gae_lambda <= 1:
+        sys.exit(f"error: --gae-lambda must be in [0, 1], got {args.gae_lambda}")
+    if args.target_kl is not None and not args.target_kl > 0:
+        sys.exit(f"error: --target-kl must be > 0, got {args.target_kl}")
+    batch_size = args.num_envs * args.num_steps
+    if args.disc_num_minibatches > batch_size:
+        sys.exit(f"error: --disc-num-minibatches {args.disc_num_minibatches} is more than the batch "
+                 f"(--num-envs x --num-steps = {batch_size})")
+    if batch_size % args.num_minibatches:
+        sys.exit(f"error: the batch (--num-envs x --num-steps = {batch_size}) is not divisible by "
+                 f"--num-minibatches {args.num_minibatches}")
+    if args.total_timesteps < batch_size:
+        sys.exit(f"error: --total-timesteps {args.total_timesteps} is less than one rollout "
+                 f"(--num-envs x --num-steps = {batch_size})")
+    if args.env not in gym.registry:
+        close = difflib.get_close_matches(args.env, list(gym.registry), n=3, cutoff=0.6)
+        hint = f"; did you mean {' or '.join(close)}?" if close else "; see gymnasium.registry for ids"
+        sys.exit(f"error: unknown --env {args.env!r}{hint}")
+
+
+def check_spaces(envs: gym.vector.VectorEnv, env_id: str) -> None:
+    """This agent is for continuous control: a flat Box observation and a Box action."""
+    obs_space, act_space = envs.single_observation_space, envs.single_action_space
+    if not isinstance(act_space, gym.spaces.Box):
+        sys.exit(f"error: --env {env_id} has a {type(act_space).__name__} action space; only Box "
+                 "(continuous) actions are supported")
+    if not (isinstance(obs_space, gym.spaces.Box) and len(obs_space.shape) == 1):
+        sys.exit(f"error: --env {env_id} has observation space {obs_space}; only flat Box "
+                 "observations are supported")
+
+
+def start_run(script: str) -> tuple[Args, list[int], list[str], list[dict] | None]:
+    """The run's flags (a resumed run's own), its seeds, one run directory per seed, and the seeds'
+    checkpoints when it resumes (None for a new run); W&B is started here with --track."""
+    args, unknown = tyro.cli(Args, return_unknown_args=True)
+    if unknown:
+        sys.exit(f"error: unrecognized arguments: {' '.join(unknown)} (see --help)")
+    checkpoints = None
+    if args.resume:
+        run_dirs, checkpoints = load_checkpoints(args.resume, script)
+        args = resumed_args(args, checkpoints[0], given_flags(sys.argv[1:]))
+    check_args(args)
+    seeds = [args.seed + index for index in range(args.num_seeds)]
+    run_names = [f"{args.env}__{args.exp_name}__{seed}__{int(time.time())}" for seed in seeds]
+    if not args.resume:
+        run_dirs = []
+        for run_name in run_names:  # never mix two runs' event files (same flags, same second)
+            run_dir, duplicate = os.path.join(args.runs_dir, run_name), 0
+            while os.path.exists(run_dir):
+                duplicate += 1
+                run_dir = os.path.join(args.runs_dir, f"{run_name}_{duplicate}")
+            run_dirs.append(run_dir)
+    if args.track:
+        try:
+            import wandb
+        except ImportError:
+            sys.exit("error: --track needs wandb: pip install wandb")
+        wandb.init(project=args.wandb_project_name, entity=args.wandb_entity, sync_tensorboard=True,
+                   config=vars(args), name=run_names[0], save_code=True)
+    return args, seeds, run_dirs, checkpoints
+
+
+def open_writers(run_dirs: list[str], flags: dict, seeds: list[int], global_step: int,
+                 resumed: bool) -> tuple[list[SummaryWriter], dict]:
+    """One TensorBoard writer per seed, with the hyper-parameters (once) and the provenance (at every
+    start: on resume the code may have moved on). On resume, purge_step drops what the interrupted
+    process logged after its checkpoint."""
+    writers = [SummaryWriter(run_dir, purge_step=global_step + 1 if resumed else None) for run_dir in run_dirs]
+    if not resumed:
+        for writer, seed in zip(writers, seeds):
+            writer.add_text("hyperparameters", "|param|value|\n|-|-|\n"
+                            + "\n".join(f"|{key}|{value}|" for key, value in {**flags, "seed": seed}.items()))
+    run_provenance = provenance()
+    for writer in writers:
+        writer.add_text("provenance", "|what|value|\n|-|-|\n" + "\n".join(f"|{key}|{value}|" for key, value in
+                                                                           run_provenance.items()), global_step)
+    return writers, run_provenance
+
+
+def catch_stop_signals() -> list[str]:
+    """SIGTERM, or SIGUSR1 (what SLURM sends before a time limit with --signal): the loop finishes its
+    iteration, writes the checkpoint and stops, so that --resume loses nothing. The returned list
+    fills with the signals' names."""
+    stop_signals = []
+    for stop in (signal.SIGTERM, signal.SIGUSR1):
+        signal.signal(stop, lambda number, frame: stop_signals.append(signal.Signals(number).name))
+    return stop_signals
 
 
 def check_finite(name: str, value, global_step: int) -> None:
@@ -565,6 +935,119 @@ def check_finite(name: str, value, global_step: int) -> None:
     if not np.all(np.isfinite(value)):
         sys.exit(f"error: non-finite {name} at step {global_step}; the run stopped and its last checkpoint "
                  "(from before this iteration) is kept")
+
+
+def log_ppo_update(writers: list[SummaryWriter], global_step: int, learning_rate: float, logged: dict,
+                   clipped_fraction: torch.Tensor, epochs_done: torch.Tensor, returns: np.ndarray,
+                   values: np.ndarray, sps: int) -> None:
+    """The update's figures under CleanRL's tags, per seed (its losses only if its policy was updated)."""
+    for seed_index, writer in enumerate(writers):
+        var_returns = np.var(returns[:, seed_index])
+        explained_var = (np.nan if var_returns == 0 else
+                         1 - np.var(returns[:, seed_index] - values[:, seed_index]) / var_returns)
+        writer.add_scalar("charts/learning_rate", learning_rate, global_step)
+        if logged:
+            for name in ("value_loss", "policy_loss", "entropy", "approx_kl"):
+                writer.add_scalar(f"losses/{name}", logged[name][seed_index].item(), global_step)
+            writer.add_scalar("losses/clipfrac", (clipped_fraction / epochs_done)[seed_index].item(), global_step)
+        writer.add_scalar("losses/explained_variance", explained_var, global_step)
+        writer.add_scalar("charts/SPS", sps, global_step)
+
+
+def log_gasil(writers: list[SummaryWriter], global_step: int, buffers: list[TopKBuffer], disc_figures: np.ndarray,
+              raw_r_im: np.ndarray) -> None:
+    for seed_index, (writer, buffer) in enumerate(zip(writers, buffers)):
+        if buffer.episodes:
+            for name, value in zip(("disc_loss", "disc_accuracy_policy", "disc_accuracy_buffer"),
+                                   disc_figures[:, seed_index]):
+                writer.add_scalar(f"losses/{name}", value, global_step)
+            writer.add_scalar("charts/buffer_return_min", min(buffer.returns), global_step)
+            writer.add_scalar("charts/buffer_return_max", max(buffer.returns), global_step)
+        writer.add_scalar("charts/buffer_size", len(buffer.episodes), global_step)
+        writer.add_scalar("charts/imitation_reward", raw_r_im[:, seed_index].mean(), global_step)
+
+
+def print_progress(global_step: int, total_timesteps: int, recent_returns: list[deque], sps: int) -> None:
+    mean_return = " ".join(f"{np.mean(r):9.1f}" if r else "      n/a" for r in recent_returns)
+    eta = (total_timesteps - global_step) / max(sps, 1)
+    print(f"step {global_step:>9}/{total_timesteps}  return(last 10) {mean_return}  "
+          f"SPS {sps:5d}  ETA {eta / 60:6.1f} min", flush=True)
+
+
+def stop_if_signalled(stop_signals: list[str], envs: gym.vector.VectorEnv, global_step: int, run_dirs: list[str]) -> None:
+    """Stop after a stop signal's checkpoint, saying how to continue."""
+    if stop_signals:
+        envs.close()
+        sys.exit(f"error: stopped by {stop_signals[0]} at step {global_step}, its checkpoint written: continue "
+                 f"with --resume {run_dirs[0]}")
+
+
+def run_state(script: str, flags: dict, run_dirs: list[str], run_provenance: dict, seed: int, iteration: int,
+              global_step: int) -> dict:
+    """What every checkpoint holds about its run: whose it is, its flags, its sibling seeds, where it is."""
+    return {"script": script, "args": flags, "run_names": [os.path.basename(d) for d in run_dirs],
+            "provenance": run_provenance, "seed": seed, "iteration": iteration, "global_step": global_step}
+
+
+def seed_rows(state: dict, seed_index: int) -> dict:
+    """One seed's rows of a state_dict whose tensors all have a leading seed axis: what a 1-seed run saves."""
+    return {name: tensor[seed_index:seed_index + 1].clone() for name, tensor in state.items()}
+
+
+def stacked_rows(states: list[dict]) -> dict:
+    """The seeds' state_dicts (seed_rows of each), stacked back along the seed axis."""
+    return {name: torch.cat([state[name] for state in states]) for name in states[0]}
+
+
+def restore_optimizer(optimizer: torch.optim.Optimizer, seed_params: list[nn.Parameter], states: list[dict]) -> None:
+    """Each seed's Adam state (one flat parameter per seed), from its own checkpoint."""
+    for seed_param, state in zip(seed_params, states):
+        optimizer.state[seed_param] = {key: value.clone() for key, value in state.items()}
+
+
+def ppo_state(k: int, agent: Agent, optimizer: torch.optim.Optimizer, seed_params: list[nn.Parameter],
+              obs_rms: RunningMeanStd, reward_rms: RunningMeanStd, generator: torch.Generator,
+              rng: np.random.Generator) -> dict:
+    """Seed k's PPO core, as a 1-seed run saves its own."""
+    return {"agent": seed_rows(agent.state_dict(), k), "optimizer": optimizer.state[seed_params[k]],
+            "obs_rms": obs_rms.state_dict(k), "reward_rms": reward_rms.state_dict(k),
+            "torch_rng": generator.get_state(), "numpy_rng": rng.bit_generator.state}
+
+
+def restore_ppo(checkpoints: list[dict], agent: Agent, optimizer: torch.optim.Optimizer, seed_params: list[nn.Parameter],
+                obs_rms: RunningMeanStd, reward_rms: RunningMeanStd, generators: list[torch.Generator],
+                rngs: list[np.random.Generator]) -> None:
+    agent.load_state_dict(stacked_rows([checkpoint["agent"] for checkpoint in checkpoints]))
+    restore_optimizer(optimizer, seed_params, [checkpoint["optimizer"] for checkpoint in checkpoints])
+    obs_rms.load_state_dicts([checkpoint["obs_rms"] for checkpoint in checkpoints])
+    reward_rms.load_state_dicts([checkpoint["reward_rms"] for checkpoint in checkpoints])
+    for generator, rng, checkpoint in zip(generators, rngs, checkpoints):
+        generator.set_state(checkpoint["torch_rng"])
+        rng.bit_generator.state = checkpoint["numpy_rng"]
+
+
+def gasil_state(k: int, disc: Discriminator, disc_optimizer: torch.optim.Optimizer, disc_params: list[nn.Parameter],
+                buffer: TopKBuffer) -> dict:
+    """Seed k's GASIL: D, D's Adam state and the top-k buffer."""
+    return {"disc": seed_rows(disc.state_dict(), k), "disc_optimizer": disc_optimizer.state[disc_params[k]],
+            "buffer": buffer.state_dict()}
+
+
+def restore_gasil(checkpoints: list[dict], disc: Discriminator, disc_optimizer: torch.optim.Optimizer,
+                  disc_params: list[nn.Parameter], buffers: list[TopKBuffer]) -> None:
+    disc.load_state_dict(stacked_rows([checkpoint["disc"] for checkpoint in checkpoints]))
+    restore_optimizer(disc_optimizer, disc_params, [checkpoint["disc_optimizer"] for checkpoint in checkpoints])
+    for buffer, checkpoint in zip(buffers, checkpoints):
+        buffer.load_state_dict(checkpoint["buffer"])
+
+
+@contextmanager
+def checkpoint_fit(resume_dir: str):
+    """A checkpoint that does not fit the networks built from its own flags stops with a one-line error."""
+    try:
+        yield
+    except (KeyError, RuntimeError, ValueError) as error:
+        sys.exit(f"error: {resume_dir}/checkpoint.pt does not fit this run ({type(error).__name__}); nothing was changed")
 
 
 def save_checkpoints(run_dirs: list[str], checkpoints: list[dict]) -> None:
@@ -657,346 +1140,6 @@ def resumed_args(given: Args, checkpoint: dict, written: set[str]) -> Args:
             sys.exit(f"error: --resume continues a run with its own flags, but --{name.replace('_', '-')} {value} "
                      f"differs from the run's {getattr(saved, name)}")
     return saved
-
-
-def main() -> None:
-    args, unknown = tyro.cli(Args, return_unknown_args=True)
-    if unknown:
-        sys.exit(f"error: unrecognized arguments: {' '.join(unknown)} (see --help)")
-    checkpoints = None
-    if args.resume:
-        run_dirs, checkpoints = load_checkpoints(args.resume, "ppo_gasil")
-        args = resumed_args(args, checkpoints[0], given_flags(sys.argv[1:]))
-    check_args(args)
-    num_seeds, num_envs = args.num_seeds, args.num_envs
-    seeds = [args.seed + index for index in range(num_seeds)]
-    batch_size = num_envs * args.num_steps  # per seed
-    minibatch_size = batch_size // args.num_minibatches
-    num_iterations = args.total_timesteps // batch_size
-    run_names = [f"{args.env}__{args.exp_name}__{seed}__{int(time.time())}" for seed in seeds]
-    if not args.resume:
-        run_dirs = []
-        for run_name in run_names:  # never mix two runs' event files (same flags, same second)
-            run_dir, duplicate = os.path.join(args.runs_dir, run_name), 0
-            while os.path.exists(run_dir):
-                duplicate += 1
-                run_dir = os.path.join(args.runs_dir, f"{run_name}_{duplicate}")
-            run_dirs.append(run_dir)
-    if args.track:
-        try:
-            import wandb
-        except ImportError:
-            sys.exit("error: --track needs wandb: pip install wandb")
-        wandb.init(project=args.wandb_project_name, entity=args.wandb_entity, sync_tensorboard=True,
-                   config=vars(args), name=run_names[0], save_code=True)
-
-    random.seed(args.seed)
-    np.random.seed(args.seed)
-    torch.manual_seed(args.seed)
-    torch.set_num_threads(args.torch_threads)
-    rngs = [np.random.default_rng(seed) for seed in seeds]  # each seed's action noise
-    generators = [torch.Generator().manual_seed(seed) for seed in seeds]  # each seed's weights, then minibatches
-
-    # SAME_STEP autoreset: the step that ends an episode already returns the next episode's first
-    # observation (the last one is in infos["final_obs"]), so no dummy cross-episode transition exists.
-    # One vector env holds every seed's envs: env j of seed k is env k * num_envs + j.
-    try:
-        envs = gym.vector.SyncVectorEnv([make_env(args.env, args.episodic) for _ in range(num_seeds * num_envs)],
-                                        autoreset_mode=gym.vector.AutoresetMode.SAME_STEP, copy=False)
-    except gym.error.Error as error:  # e.g. a registered task whose dependencies are not installed
-        sys.exit(f"error: --env {args.env} cannot be made: {str(error).splitlines()[0]}")
-    check_spaces(envs, args.env)
-    obs_dim = envs.single_observation_space.shape[0]
-    act_dim = envs.single_action_space.shape[0]
-    act_low, act_high = envs.single_action_space.low, envs.single_action_space.high
-
-    agent = Agent(obs_dim, act_dim, generators)
-    seed_params, flat_grad = flatten_parameters(agent)
-    optimizer = torch.optim.Adam(seed_params, lr=args.learning_rate, eps=1e-5, fused=True)
-    disc = Discriminator(obs_dim, act_dim, generators)
-    disc_params, disc_grad = flatten_parameters(disc)
-    disc_optimizer = torch.optim.Adam(disc_params, lr=args.disc_lr, fused=True)
-    buffers = [TopKBuffer(args.buffer_size) for _ in seeds]
-    unfinished = [[[] for _ in range(num_envs)] for _ in seeds]  # per seed and env, the pieces of its open episode
-
-    # Observation normalisation (CleanRL's NormalizeObservation + clip to [-10, 10]). MuJoCo state
-    # components differ in scale by orders of magnitude; with an episodic reward the critic must
-    # regress a return that appears only at the end from these inputs, so badly scaled inputs cost more.
-    obs_rms = RunningMeanStd(num_seeds, (obs_dim,))
-    normalize = partial(obs_rms.normalize, clip=10.0)
-
-    # Reward scaling (CleanRL's NormalizeReward): see ReturnScaler. The bonus gets its own scaler, so
-    # that Eq. (6)'s alpha weighs two terms of the same scale; one per seed, as each starts when its buffer does.
-    reward_scaler = ReturnScaler(num_seeds, num_envs, args.gamma)
-    bonus_scalers = [ReturnScaler(1, num_envs, args.gamma) for _ in seeds]
-
-    rollout_shape = (args.num_steps, num_seeds, num_envs)
-    obs_buf = np.zeros((*rollout_shape, obs_dim), dtype=np.float32)
-    actions_buf = np.zeros((*rollout_shape, act_dim), dtype=np.float32)
-    rewards_buf = np.zeros(rollout_shape)
-    dones_buf = np.zeros(rollout_shape, dtype=bool)
-    terminations_buf = np.zeros(rollout_shape, dtype=bool)  # true ends only, for the reward scalers (as CleanRL's)
-    # Steps whose value target bootstraps from the value of the episode's last observation.
-    bootstrap_buf = np.zeros(rollout_shape, dtype=bool)
-    final_obs_buf = np.zeros((*rollout_shape, obs_dim), dtype=np.float32)
-    # The (s, a) pairs as the env saw them, for the buffer and the discriminator: the unnormalised
-    # observation (normalised afresh whenever D sees it, so old buffer pairs and new policy pairs are
-    # whitened alike) and the clipped action that was executed.
-    raw_obs_buf = np.zeros((*rollout_shape, obs_dim), dtype=np.float32)
-    env_actions_buf = np.zeros((*rollout_shape, act_dim), dtype=np.float32)
-    episode_return_buf = np.zeros(rollout_shape)  # R = sum r_ext, at each episode's last step
-
-    global_step, first_iteration = 0, 1
-    if checkpoints:  # everything but the envs, which start fresh episodes (the open ones are dropped)
-        try:
-            agent.load_state_dict(stacked_rows([checkpoint["agent"] for checkpoint in checkpoints]))
-            for seed_param, checkpoint in zip(seed_params, checkpoints):
-                optimizer.state[seed_param] = {key: value.clone() for key, value in checkpoint["optimizer"].items()}
-            obs_rms.load_state_dicts([checkpoint["obs_rms"] for checkpoint in checkpoints])
-            reward_scaler.return_rms.load_state_dicts([checkpoint["reward_rms"] for checkpoint in checkpoints])
-            disc.load_state_dict(stacked_rows([checkpoint["disc"] for checkpoint in checkpoints]))
-            for disc_param, buffer, bonus_scaler, checkpoint in zip(disc_params, buffers, bonus_scalers, checkpoints):
-                disc_optimizer.state[disc_param] = {key: value.clone() for key, value in checkpoint["disc_optimizer"].items()}
-                buffer.load_state_dict(checkpoint["buffer"])
-                bonus_scaler.return_rms.load_state_dicts([checkpoint["bonus_rms"]])
-            for generator, rng, checkpoint in zip(generators, rngs, checkpoints):
-                generator.set_state(checkpoint["torch_rng"])
-                rng.bit_generator.state = checkpoint["numpy_rng"]
-        except (KeyError, RuntimeError, ValueError) as error:
-            sys.exit(f"error: {args.resume}/checkpoint.pt does not fit this run ({type(error).__name__}); "
-                     "nothing was changed")
-        global_step, first_iteration = checkpoints[0]["global_step"], checkpoints[0]["iteration"] + 1
-        print(f"resuming {' '.join(run_dirs)} at step {global_step}", flush=True)
-
-    # On resume, purge_step drops what the interrupted process logged after its checkpoint.
-    writers = [SummaryWriter(run_dir, purge_step=global_step + 1 if checkpoints else None) for run_dir in run_dirs]
-    if not checkpoints:
-        for writer, seed in zip(writers, seeds):
-            writer.add_text("hyperparameters", "|param|value|\n|-|-|\n"
-                            + "\n".join(f"|{key}|{value}|" for key, value in {**vars(args), "seed": seed}.items()))
-    run_provenance = provenance()  # again on resume, at the resumed step: the code may have moved on
-    for writer in writers:
-        writer.add_text("provenance", "|what|value|\n|-|-|\n" + "\n".join(f"|{key}|{value}|" for key, value in
-                                                                           run_provenance.items()), global_step)
-
-    # SIGTERM, or SIGUSR1 (what SLURM sends before a time limit with --signal): finish this iteration,
-    # write the checkpoint and stop, so that --resume loses nothing.
-    stop_signals = []
-    for stop in (signal.SIGTERM, signal.SIGUSR1):
-        signal.signal(stop, lambda number, frame: stop_signals.append(signal.Signals(number).name))
-
-    start_step, start_time = global_step, time.time()
-    last_print = start_time
-    recent_returns = [deque(maxlen=10) for _ in seeds]
-    raw_obs, _ = envs.reset(seed=[seed + global_step + env_idx for seed in seeds for env_idx in range(num_envs)])
-    raw_obs = raw_obs.reshape(num_seeds, num_envs, obs_dim)
-    obs_rms.update(raw_obs)
-    next_obs = normalize(raw_obs)
-
-    for iteration in range(first_iteration, num_iterations + 1):
-        if args.anneal_lr:
-            optimizer.param_groups[0]["lr"] = (1.0 - (iteration - 1.0) / num_iterations) * args.learning_rate
-        actor = agent.numpy_actor()
-        bootstrap_buf[:] = False
-
-        for step in range(args.num_steps):
-            global_step += num_envs
-            obs_buf[step] = next_obs
-            raw_obs_buf[step] = raw_obs
-            action = sample_action(actor, next_obs, rngs)
-            actions_buf[step] = action  # stored unclipped: the log-prob is of what the policy sampled
-            env_actions_buf[step] = np.clip(action, act_low, act_high)
-            raw_obs, reward, terminations, truncations, infos = envs.step(
-                env_actions_buf[step].reshape(num_seeds * num_envs, act_dim))
-            rewards_buf[step] = reward.reshape(num_seeds, num_envs)
-            dones_buf[step] = (terminations | truncations).reshape(num_seeds, num_envs)
-            terminations_buf[step] = terminations.reshape(num_seeds, num_envs)
-            raw_obs = raw_obs.reshape(num_seeds, num_envs, obs_dim)
-            obs_rms.update(raw_obs)
-            next_obs = normalize(raw_obs)
-
-            if dones_buf[step].any():
-                bootstrap_buf[step] = truncation_bootstraps(terminations, truncations,
-                                                            args.episodic).reshape(num_seeds, num_envs)
-                if bootstrap_buf[step].any():
-                    final_obs = np.stack([obs if obs is not None else np.zeros(obs_dim) for obs in infos["final_obs"]])
-                    final_obs_buf[step] = normalize(final_obs.reshape(num_seeds, num_envs, obs_dim))
-                episode = infos["final_info"]["episode"]
-                for env_idx in np.flatnonzero(infos["final_info"]["_episode"]):
-                    seed_index = env_idx // num_envs
-                    episode_return_buf[step, seed_index, env_idx % num_envs] = episode["r"][env_idx]
-                    recent_returns[seed_index].append(float(episode["r"][env_idx]))
-                    writers[seed_index].add_scalar("charts/episodic_return", episode["r"][env_idx], global_step)
-                    writers[seed_index].add_scalar("charts/episodic_length", episode["l"][env_idx], global_step)
-
-        # GASIL's order: the buffer takes the episodes that finished, then D trains, then it gives the bonus.
-        was_empty = [not buffer.episodes for buffer in buffers]
-        for seed_index, buffer in enumerate(buffers):
-            for env_idx in range(num_envs):
-                for last_step, episode_obs, episode_actions in finished_episodes(
-                        unfinished[seed_index][env_idx], raw_obs_buf[:, seed_index, env_idx],
-                        env_actions_buf[:, seed_index, env_idx], dones_buf[:, seed_index, env_idx]):
-                    buffer.offer(episode_return_buf[last_step, seed_index, env_idx], episode_obs, episode_actions)
-            if not buffer.episodes and iteration == 1:
-                print(f"seed {seeds[seed_index]}: buffer empty: no imitation bonus and no discriminator training "
-                      "until an episode ends")
-            elif buffer.episodes and was_empty[seed_index]:
-                print(f"step {global_step}: seed {seeds[seed_index]}'s buffer holds its first episode; imitation bonus on")
-        imitation = np.zeros_like(rewards_buf)
-        disc_figures = np.full((3, num_seeds), np.nan)
-        if any(buffer.episodes for buffer in buffers):
-            policy_obs = torch.from_numpy(normalize(seed_major(raw_obs_buf)))
-            policy_actions = torch.from_numpy(seed_major(env_actions_buf))
-            buffer_obs = [torch.from_numpy(normalize(buffer.obs[None], rows=slice(k, k + 1))[0]) if buffer.episodes
-                          else None for k, buffer in enumerate(buffers)]
-            disc_figures = train_discriminator(
-                disc, disc_optimizer, disc_params, disc_grad, policy_obs, policy_actions, buffer_obs,
-                [torch.from_numpy(buffer.actions) if buffer.episodes else None for buffer in buffers],
-                args.disc_epochs, args.disc_num_minibatches, generators)
-            bonus = imitation_bonus(disc, policy_obs, policy_actions).numpy().astype(np.float64)
-            imitation = bonus.reshape(num_seeds, args.num_steps, num_envs).transpose(1, 0, 2).copy()
-            imitation[:, [not buffer.episodes for buffer in buffers]] = 0.0  # no buffer yet, no bonus
-        scaled_imitation = imitation.copy()
-        for seed_index, (buffer, bonus_scaler) in enumerate(zip(buffers, bonus_scalers)):
-            if buffer.episodes:
-                scaled_imitation[:, seed_index:seed_index + 1] = bonus_scaler(imitation[:, seed_index:seed_index + 1],
-                                                                             terminations_buf[:, seed_index:seed_index + 1])
-        scaled_rewards = reward_scaler(rewards_buf, terminations_buf) + args.gasil_alpha * scaled_imitation  # Eq. (6)
-
-        # Values and log-probs of the whole rollout in one batch, from the networks that acted; each
-        # seed's batch is its (steps x envs) transitions in time order.
-        b_obs = torch.from_numpy(seed_major(obs_buf))
-        b_actions = torch.from_numpy(seed_major(actions_buf))
-        with torch.no_grad():
-            b_logprobs = agent.log_prob(b_obs, b_actions)
-            values = agent.get_value(b_obs).numpy().reshape(num_seeds, args.num_steps, num_envs)
-            values = values.transpose(1, 0, 2).astype(np.float64)
-            next_value = agent.get_value(torch.from_numpy(next_obs)).numpy().astype(np.float64)
-            if bootstrap_buf.any():
-                final_values = agent.get_value(torch.from_numpy(seed_major(final_obs_buf))).numpy()
-                final_values = final_values.reshape(num_seeds, args.num_steps, num_envs).transpose(1, 0, 2)
-                scaled_rewards[bootstrap_buf] += args.gamma * final_values[bootstrap_buf]
-
-        advantages = compute_advantages(scaled_rewards, values, next_value, dones_buf, args.gamma, args.gae_lambda)
-        check_finite("advantages", advantages, global_step)
-        returns = advantages + values
-
-        b_advantages = torch.from_numpy(seed_major(advantages).astype(np.float32))
-        b_returns = torch.from_numpy(seed_major(returns).astype(np.float32))
-        b_values = torch.from_numpy(seed_major(values).astype(np.float32))
-
-        # Optimise the clipped surrogate (PPO paper's Eq. 7) and the clipped value loss; each seed's loss
-        # is its own mean over its own minibatch, and their sum gives each seed its own gradient.
-        each_seed = torch.arange(num_seeds).unsqueeze(1)  # indexes (S, batch) with perm
-        updating, all_updating = torch.ones(num_seeds, dtype=torch.bool), True  # False once a seed's target-KL stop is hit
-        clipped_fraction, epochs_done = torch.zeros(num_seeds), torch.zeros(num_seeds)
-        logged = {}  # each seed's figures of the last minibatch it trained on, as CleanRL logs them
-        for _ in range(args.update_epochs):
-            # Shuffle once per epoch; the minibatches are then contiguous slices (views, no copies).
-            perm = torch.stack([torch.randperm(batch_size, generator=generator) for generator in generators])
-            e_obs, e_actions, e_logprobs = b_obs[each_seed, perm], b_actions[each_seed, perm], b_logprobs[each_seed, perm]
-            e_advantages, e_returns, e_values = (b_advantages[each_seed, perm], b_returns[each_seed, perm],
-                                                 b_values[each_seed, perm])
-            ratios = []  # detached, for the clip fraction, counted once per epoch
-            for start in range(0, batch_size, minibatch_size):
-                mb = slice(start, start + minibatch_size)
-                logratio = agent.log_prob(e_obs[:, mb], e_actions[:, mb]) - e_logprobs[:, mb]
-                ratio = logratio.exp()
-                ratios.append(ratio.detach())
-
-                mb_advantages = e_advantages[:, mb]
-                if args.norm_adv:
-                    mb_advantages = ((mb_advantages - mb_advantages.mean(1, keepdim=True))
-                                     / (mb_advantages.std(1, keepdim=True) + 1e-8))
-                pg_loss = torch.max(-mb_advantages * ratio,
-                                    -mb_advantages * torch.clamp(ratio, 1 - args.clip_coef, 1 + args.clip_coef)).mean(1)
-
-                new_value = agent.get_value(e_obs[:, mb])
-                if args.clip_vloss:
-                    v_clipped = e_values[:, mb] + torch.clamp(new_value - e_values[:, mb], -args.clip_coef, args.clip_coef)
-                    v_loss = 0.5 * torch.max((new_value - e_returns[:, mb]).pow(2),
-                                             (v_clipped - e_returns[:, mb]).pow(2)).mean(1)
-                else:
-                    v_loss = 0.5 * (new_value - e_returns[:, mb]).pow(2).mean(1)
-
-                entropy = agent.entropy()
-                loss = pg_loss - args.ent_coef * entropy + args.vf_coef * v_loss
-                flat_grad.zero_()
-                loss.sum().backward()
-                clip_grad_norms(flat_grad, args.max_grad_norm)
-                if not all_updating:  # Adam skips a seed whose target-KL stop was hit
-                    for seed_param, seed_updating in zip(seed_params, updating.tolist()):
-                        seed_param.grad = seed_param.grad if seed_updating else None
-                optimizer.step()
-                if not all_updating:
-                    for seed_param, grad_row in zip(seed_params, flat_grad):
-                        seed_param.grad = grad_row
-
-            with torch.no_grad():  # of the epoch's last minibatch, as CleanRL logs and checks it
-                approx_kl = ((ratio - 1) - logratio).mean(1)  # http://joschu.net/blog/kl-approx.html
-                for name, value in (("policy_loss", pg_loss), ("value_loss", v_loss), ("entropy", entropy),
-                                    ("approx_kl", approx_kl)):
-                    logged[name] = torch.where(updating, value.detach(), logged.get(name, value.detach()))
-                clipped_fraction += ((torch.cat(ratios, 1) - 1.0).abs() > args.clip_coef).float().mean(1) * updating
-                epochs_done += updating
-            if args.target_kl is not None:
-                updating &= logged["approx_kl"] <= args.target_kl
-                all_updating = bool(updating.all())
-                if not updating.any():
-                    break
-        clipfrac = clipped_fraction / epochs_done
-
-        check_finite("loss", [logged["policy_loss"].numpy(), logged["value_loss"].numpy()], global_step)
-        check_finite("parameters", [p.detach().numpy() for p in seed_params], global_step)
-
-        sps = int((global_step - start_step) / (time.time() - start_time))
-        for seed_index, writer in enumerate(writers):
-            var_returns = np.var(returns[:, seed_index])
-            explained_var = (np.nan if var_returns == 0 else
-                             1 - np.var(returns[:, seed_index] - values[:, seed_index]) / var_returns)
-            writer.add_scalar("charts/learning_rate", optimizer.param_groups[0]["lr"], global_step)
-            for name in ("value_loss", "policy_loss", "entropy", "approx_kl"):
-                writer.add_scalar(f"losses/{name}", logged[name][seed_index].item(), global_step)
-            writer.add_scalar("losses/clipfrac", clipfrac[seed_index].item(), global_step)
-            writer.add_scalar("losses/explained_variance", explained_var, global_step)
-            writer.add_scalar("charts/SPS", sps, global_step)
-            buffer = buffers[seed_index]
-            if buffer.episodes:
-                for name, value in zip(("disc_loss", "disc_accuracy_policy", "disc_accuracy_buffer"),
-                                       disc_figures[:, seed_index]):
-                    writer.add_scalar(f"losses/{name}", value, global_step)
-                writer.add_scalar("charts/buffer_return_min", min(buffer.returns), global_step)
-                writer.add_scalar("charts/buffer_return_max", max(buffer.returns), global_step)
-            writer.add_scalar("charts/buffer_size", len(buffer.episodes), global_step)
-            writer.add_scalar("charts/imitation_reward", imitation[:, seed_index].mean(), global_step)
-            writer.flush()  # an interrupted run keeps every finished iteration's curve
-        if iteration % args.save_every == 0 or iteration == num_iterations or stop_signals:
-            save_checkpoints(run_dirs, [{
-                "script": "ppo_gasil", "args": vars(args), "run_names": [os.path.basename(d) for d in run_dirs],
-                "provenance": run_provenance,
-                "seed": seeds[k], "iteration": iteration, "global_step": global_step,
-                "agent": seed_rows(agent.state_dict(), k),
-                "optimizer": optimizer.state[seed_params[k]], "obs_rms": obs_rms.state_dict(k),
-                "reward_rms": reward_scaler.return_rms.state_dict(k), "torch_rng": generators[k].get_state(),
-                "numpy_rng": rngs[k].bit_generator.state,
-                "disc": seed_rows(disc.state_dict(), k), "disc_optimizer": disc_optimizer.state[disc_params[k]],
-                "buffer": buffers[k].state_dict(), "bonus_rms": bonus_scalers[k].return_rms.state_dict(0)}
-                for k in range(num_seeds)])
-
-        if time.time() - last_print >= 10 or iteration in (1, num_iterations):
-            last_print = time.time()
-            mean_return = " ".join(f"{np.mean(r):9.1f}" if r else "      n/a" for r in recent_returns)
-            eta = (args.total_timesteps - global_step) / max(sps, 1)
-            print(f"step {global_step:>9}/{args.total_timesteps}  return(last 10) {mean_return}  "
-                  f"SPS {sps:5d}  ETA {eta / 60:6.1f} min", flush=True)
-        if stop_signals and iteration < num_iterations:
-            envs.close()
-            sys.exit(f"error: stopped by {stop_signals[0]} at step {global_step}, its checkpoint written: continue "
-                     f"with --resume {run_dirs[0]}")
-
-    envs.close()
-    for writer in writers:
-        writer.close()
 
 
 if __name__ == "__main__":

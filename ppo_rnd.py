@@ -5,8 +5,10 @@ is the Random Network Distillation bonus (Burda et al. 2019; paper Sec. 3.3): th
 predictor f^ against a fixed random target f on the next observation s'.
 
 One file, read top to bottom, in the style of CleanRL's ``ppo_continuous_action.py``: the arguments,
-the env factory, the networks, then the loop (rollout -> bonus -> GAE -> clipped-surrogate updates ->
-predictor update). Its PPO core is ppo.py's, word for word.
+the env factory, the PPO core, the RND pieces, then the loop (rollout -> bonus -> reward -> GAE ->
+clipped-surrogate updates -> predictor update). Its PPO core is ppo.py's, word for word (tests/
+test_consistency.py checks it, the advantage and update blocks of the loop included). The run plumbing (argument checks, run
+directories, logging, checkpoints and resume) is fenced off at the end of the file, below the loop.
 
 Where the paper is silent we follow the reference RND implementation (Burda et al.), and say so at the
 line: the predictor's input is the observation normalised by its own running mean/std and clipped to
@@ -53,6 +55,7 @@ import sys
 import time
 import warnings
 from collections import deque
+from contextlib import contextmanager
 from dataclasses import dataclass
 from functools import partial
 
@@ -142,46 +145,7 @@ class Args:
     a regression batches well, and PPO's 64-sample minibatches would slow every iteration"""
 
 
-def check_args(args: Args) -> None:
-    """Stop with a one-line error naming the first bad value, before anything is built."""
-    for flag in ("total_timesteps", "num_envs", "num_steps", "num_minibatches", "update_epochs",
-                 "torch_threads", "save_every", "learning_rate", "clip_coef", "max_grad_norm", "num_seeds",
-                 "rnd_lr", "rnd_output_dim", "rnd_num_minibatches"):
-        if not getattr(args, flag) > 0:
-            sys.exit(f"error: --{flag.replace('_', '-')} must be > 0, got {getattr(args, flag)}")
-    for flag in ("ent_coef", "vf_coef", "rnd_coef"):
-        if not getattr(args, flag) >= 0:
-            sys.exit(f"error: --{flag.replace('_', '-')} must be >= 0, got {getattr(args, flag)}")
-    if args.seed < 0:
-        sys.exit(f"error: --seed must be >= 0, got {args.seed}")
-    if args.track and args.num_seeds > 1:
-        sys.exit(f"error: --track logs one W&B run per process; it needs --num-seeds 1, got {args.num_seeds}")
-    if not args.exp_name or "/" in args.exp_name:
-        sys.exit(f"error: --exp-name {args.exp_name!r} must be a non-empty name without '/'")
-    if not 0 < args.gamma <= 1:
-        sys.exit(f"error: --gamma must be in (0, 1], got {args.gamma}")
-    if not 0 <= args.gae_lambda <= 1:
-        sys.exit(f"error: --gae-lambda must be in [0, 1], got {args.gae_lambda}")
-    if args.target_kl is not None and not args.target_kl > 0:
-        sys.exit(f"error: --target-kl must be > 0, got {args.target_kl}")
-    if not 0 < args.update_proportion <= 1:
-        sys.exit(f"error: --update-proportion must be in (0, 1], got {args.update_proportion}")
-    batch_size = args.num_envs * args.num_steps
-    if args.rnd_num_minibatches > batch_size:
-        sys.exit(f"error: --rnd-num-minibatches {args.rnd_num_minibatches} is more than the batch "
-                 f"(--num-envs x --num-steps = {batch_size})")
-    if batch_size % args.num_minibatches:
-        sys.exit(f"error: the batch (--num-envs x --num-steps = {batch_size}) is not divisible by "
-                 f"--num-minibatches {args.num_minibatches}")
-    if args.total_timesteps < batch_size:
-        sys.exit(f"error: --total-timesteps {args.total_timesteps} is less than one rollout "
-                 f"(--num-envs x --num-steps = {batch_size})")
-    if args.env not in gym.registry:
-        close = difflib.get_close_matches(args.env, list(gym.registry), n=3, cutoff=0.6)
-        hint = f"; did you mean {' or '.join(close)}?" if close else "; see gymnasium.registry for ids"
-        sys.exit(f"error: unknown --env {args.env!r}{hint}")
-
-
+# ======== Environments ============================================================================
 def make_env(env_id: str, episodic: bool):
     def thunk():
         env = gym.make(env_id)
@@ -194,17 +158,22 @@ def make_env(env_id: str, episodic: bool):
     return thunk
 
 
-def check_spaces(envs: gym.vector.VectorEnv, env_id: str) -> None:
-    """This agent is for continuous control: a flat Box observation and a Box action."""
-    obs_space, act_space = envs.single_observation_space, envs.single_action_space
-    if not isinstance(act_space, gym.spaces.Box):
-        sys.exit(f"error: --env {env_id} has a {type(act_space).__name__} action space; only Box "
-                 "(continuous) actions are supported")
-    if not (isinstance(obs_space, gym.spaces.Box) and len(obs_space.shape) == 1):
-        sys.exit(f"error: --env {env_id} has observation space {obs_space}; only flat Box "
-                 "observations are supported")
+def make_envs(env_id: str, episodic: bool, num_envs: int) -> gym.vector.SyncVectorEnv:
+    """All the seeds' envs in one vector env: env j of seed k is env k * (envs per seed) + j.
+
+    SAME_STEP autoreset: the step that ends an episode already returns the next episode's first
+    observation (the last one is in infos["final_obs"]), so no dummy cross-episode transition exists.
+    """
+    try:
+        envs = gym.vector.SyncVectorEnv([make_env(env_id, episodic) for _ in range(num_envs)],
+                                        autoreset_mode=gym.vector.AutoresetMode.SAME_STEP, copy=False)
+    except gym.error.Error as error:  # e.g. a registered task whose dependencies are not installed
+        sys.exit(f"error: --env {env_id} cannot be made: {str(error).splitlines()[0]}")
+    check_spaces(envs, env_id)
+    return envs
 
 
+# ======== The PPO core (the same words in every agent script) =====================================
 class RunningMeanStd:
     """Running mean and variance of one stream per seed, merged batch by batch (the batch form of
     Welford's update: the same statistics as Gymnasium's normalisation wrappers, in fewer numpy calls).
@@ -377,16 +346,6 @@ def flatten_parameters(module: nn.Module) -> tuple[list[nn.Parameter], torch.Ten
     return seed_params, grad
 
 
-def seed_rows(state: dict, seed_index: int) -> dict:
-    """One seed's rows of a state_dict whose tensors all have a leading seed axis: what a 1-seed run saves."""
-    return {name: tensor[seed_index:seed_index + 1].clone() for name, tensor in state.items()}
-
-
-def stacked_rows(states: list[dict]) -> dict:
-    """The seeds' state_dicts (seed_rows of each), stacked back along the seed axis."""
-    return {name: torch.cat([state[name] for state in states]) for name in states[0]}
-
-
 def clip_grad_norms(grad: torch.Tensor, max_norm: float) -> None:
     """Scale each seed's gradient (a row of the flat gradient) to a norm of at most max_norm, as
     nn.utils.clip_grad_norm_ does for one: per seed, never one norm over all the seeds."""
@@ -408,48 +367,6 @@ def sample_action(actor: list[np.ndarray], obs: np.ndarray, rngs: list[np.random
 def seed_major(rollout: np.ndarray) -> np.ndarray:
     """A (steps, S, envs, ...) rollout as (S, steps * envs, ...): each seed's batch, in time order."""
     return np.ascontiguousarray(np.swapaxes(rollout, 0, 1).reshape(rollout.shape[1], -1, *rollout.shape[3:]))
-
-
-def rnd_network(obs_dim: int, output_dim: int, generators: list[torch.Generator]) -> SeedMLP:
-    """The target f and the predictor f^ share this 2x64 ReLU shape (Sec. 5.1); each gets its own random
-    init, per seed from that seed's generator."""
-    return SeedMLP([[layer_init(nn.Linear(obs_dim, 64), g), layer_init(nn.Linear(64, 64), g),
-                     layer_init(nn.Linear(64, output_dim), g)] for g in generators], activation=torch.relu)
-
-
-def rnd_input(raw_obs: np.ndarray, rnd_obs_rms: RunningMeanStd) -> torch.Tensor:
-    """The reference RND's input: the observation whitened by RND's own running statistics, clipped to [-5, 5]."""
-    return torch.from_numpy(rnd_obs_rms.normalize(raw_obs, clip=5.0))
-
-
-def rnd_bonus(predictor: nn.Module, target: nn.Module, inputs: torch.Tensor) -> torch.Tensor:
-    """r_exp = ||f^(s') - f(s')||^2 (paper Sec. 3.3), for a whole (S, batch) at once."""
-    with torch.no_grad():
-        return (predictor(inputs) - target(inputs)).pow(2).sum(-1)
-
-
-def train_predictor(predictor: nn.Module, target: nn.Module, optimizer: torch.optim.Optimizer, inputs: torch.Tensor,
-                    epochs: int, num_minibatches: int, update_proportion: float,
-                    generators: list[torch.Generator]) -> np.ndarray:
-    """Regress f^ onto the fixed f; return each seed's mean loss. Each minibatch trains on a random
-    `update_proportion` of its samples (the reference RND's mask, which slows the predictor so that the
-    bonus does not vanish at once). inputs is (S, batch, obs_dim); seed k shuffles with generators[k]."""
-    with torch.no_grad():
-        targets = target(inputs)
-    minibatch_size = inputs.shape[1] // num_minibatches
-    kept = max(1, int(minibatch_size * update_proportion))
-    each_seed = torch.arange(len(inputs)).unsqueeze(1)
-    losses = []
-    for _ in range(epochs):
-        perm = torch.stack([torch.randperm(inputs.shape[1], generator=generator) for generator in generators])
-        for start in range(0, minibatch_size * num_minibatches, minibatch_size):
-            mb = perm[:, start:start + minibatch_size][:, :kept]  # a random subset: perm is random
-            loss = (predictor(inputs[each_seed, mb]) - targets[each_seed, mb]).pow(2).sum(-1).mean(1)
-            optimizer.zero_grad(set_to_none=False)
-            loss.sum().backward()  # each seed's predictor gets the gradient of its own loss
-            optimizer.step()
-            losses.append(loss.detach())
-    return torch.stack(losses).mean(0).numpy()
 
 
 def truncation_bootstraps(terminations: np.ndarray, truncations: np.ndarray, episodic: bool) -> np.ndarray:
@@ -485,12 +402,526 @@ def compute_advantages(rewards: np.ndarray, values: np.ndarray, next_value: np.n
     return advantages
 
 
+# ======== RND: the exploration bonus r_exp = ||f^(s') - f(s')||^2 (Sec. 3.3) ======================
+def rnd_network(obs_dim: int, output_dim: int, generators: list[torch.Generator]) -> SeedMLP:
+    """The target f and the predictor f^ share this 2x64 ReLU shape (Sec. 5.1); each gets its own random
+    init, per seed from that seed's generator."""
+    return SeedMLP([[layer_init(nn.Linear(obs_dim, 64), g), layer_init(nn.Linear(64, 64), g),
+                     layer_init(nn.Linear(64, output_dim), g)] for g in generators], activation=torch.relu)
+
+
+def rnd_input(raw_obs: np.ndarray, rnd_obs_rms: RunningMeanStd) -> torch.Tensor:
+    """The reference RND's input: the observation whitened by RND's own running statistics, clipped to [-5, 5]."""
+    return torch.from_numpy(rnd_obs_rms.normalize(raw_obs, clip=5.0))
+
+
+def rnd_bonus(predictor: nn.Module, target: nn.Module, inputs: torch.Tensor) -> torch.Tensor:
+    """r_exp = ||f^(s') - f(s')||^2 (paper Sec. 3.3), for a whole (S, batch) at once."""
+    with torch.no_grad():
+        return (predictor(inputs) - target(inputs)).pow(2).sum(-1)
+
+
+def exploration_bonus(rnd_predictor: SeedMLP, rnd_target: SeedMLP, rnd_obs_rms: RunningMeanStd,
+                      next_raw_obs: np.ndarray) -> tuple[np.ndarray, torch.Tensor]:
+    """The raw r_exp of a whole (steps, S, envs) rollout of s' in one batch, from the predictor as it was
+    while acting, and the predictor's inputs (its training data). RND's input statistics first take in
+    this rollout, so even the first rollout's input is whitened."""
+    steps, num_seeds, num_envs = next_raw_obs.shape[:3]
+    seed_next_raw_obs = seed_major(next_raw_obs)
+    rnd_obs_rms.update(seed_next_raw_obs)
+    inputs = rnd_input(seed_next_raw_obs, rnd_obs_rms)
+    raw_r_exp = rnd_bonus(rnd_predictor, rnd_target, inputs).numpy()
+    return raw_r_exp.reshape(num_seeds, steps, num_envs).transpose(1, 0, 2), inputs
+
+
+def train_predictor(predictor: nn.Module, target: nn.Module, optimizer: torch.optim.Optimizer, inputs: torch.Tensor,
+                    epochs: int, num_minibatches: int, update_proportion: float,
+                    generators: list[torch.Generator]) -> np.ndarray:
+    """Regress f^ onto the fixed f; return each seed's mean loss. Each minibatch trains on a random
+    `update_proportion` of its samples (the reference RND's mask, which slows the predictor so that the
+    bonus does not vanish at once). inputs is (S, batch, obs_dim); seed k shuffles with generators[k]."""
+    with torch.no_grad():
+        targets = target(inputs)
+    minibatch_size = inputs.shape[1] // num_minibatches
+    kept = max(1, int(minibatch_size * update_proportion))
+    each_seed = torch.arange(len(inputs)).unsqueeze(1)
+    losses = []
+    for _ in range(epochs):
+        perm = torch.stack([torch.randperm(inputs.shape[1], generator=generator) for generator in generators])
+        for start in range(0, minibatch_size * num_minibatches, minibatch_size):
+            mb = perm[:, start:start + minibatch_size][:, :kept]  # a random subset: perm is random
+            loss = (predictor(inputs[each_seed, mb]) - targets[each_seed, mb]).pow(2).sum(-1).mean(1)
+            optimizer.zero_grad(set_to_none=False)
+            loss.sum().backward()  # each seed's predictor gets the gradient of its own loss
+            optimizer.step()
+            losses.append(loss.detach())
+    return torch.stack(losses).mean(0).numpy()
+
+
+# ======== The loop ================================================================================
+def main() -> None:
+    args, seeds, run_dirs, checkpoints = start_run("ppo_rnd")
+    num_seeds, num_envs = args.num_seeds, args.num_envs
+    batch_size = num_envs * args.num_steps  # per seed
+    minibatch_size = batch_size // args.num_minibatches
+    num_iterations = args.total_timesteps // batch_size
+
+    random.seed(args.seed)
+    np.random.seed(args.seed)
+    torch.manual_seed(args.seed)
+    torch.set_num_threads(args.torch_threads)
+    rngs = [np.random.default_rng(seed) for seed in seeds]  # each seed's action noise
+    generators = [torch.Generator().manual_seed(seed) for seed in seeds]  # each seed's weights, then minibatches
+
+    envs = make_envs(args.env, args.episodic, num_seeds * num_envs)  # env j of seed k is env k * num_envs + j
+    obs_dim = envs.single_observation_space.shape[0]
+    act_dim = envs.single_action_space.shape[0]
+    act_low, act_high = envs.single_action_space.low, envs.single_action_space.high
+
+    agent = Agent(obs_dim, act_dim, generators)
+    seed_params, flat_grad = flatten_parameters(agent)
+    optimizer = torch.optim.Adam(seed_params, lr=args.learning_rate, eps=1e-5, fused=True)
+    rnd_target = rnd_network(obs_dim, args.rnd_output_dim, generators).requires_grad_(False)  # f: fixed for ever
+    rnd_predictor = rnd_network(obs_dim, args.rnd_output_dim, generators)
+    rnd_params, _ = flatten_parameters(rnd_predictor)
+    rnd_optimizer = torch.optim.Adam(rnd_params, lr=args.rnd_lr, fused=True)
+    rnd_obs_rms = RunningMeanStd(num_seeds, (obs_dim,))
+
+    # Observation normalisation (CleanRL's NormalizeObservation + clip to [-10, 10]). MuJoCo state
+    # components differ in scale by orders of magnitude; with an episodic reward the critic must
+    # regress a return that appears only at the end from these inputs, so badly scaled inputs cost more.
+    obs_rms = RunningMeanStd(num_seeds, (obs_dim,))
+    normalize = partial(obs_rms.normalize, clip=10.0)
+
+    # Reward scaling (CleanRL's NormalizeReward): see ReturnScaler. The bonus gets its own scaler: the
+    # reference RND divides it by the running std of its discounted return.
+    reward_scaler = ReturnScaler(num_seeds, num_envs, args.gamma)
+    exploration_scaler = ReturnScaler(num_seeds, num_envs, args.gamma)
+
+    rollout_shape = (args.num_steps, num_seeds, num_envs)
+    obs_buf = np.zeros((*rollout_shape, obs_dim), dtype=np.float32)
+    actions_buf = np.zeros((*rollout_shape, act_dim), dtype=np.float32)
+    rewards_buf = np.zeros(rollout_shape)
+    dones_buf = np.zeros(rollout_shape, dtype=bool)
+    terminations_buf = np.zeros(rollout_shape, dtype=bool)  # true ends only, for the reward scalers (as CleanRL's)
+    # Steps whose value target bootstraps from the value of the episode's last observation.
+    bootstrap_buf = np.zeros(rollout_shape, dtype=bool)
+    final_obs_buf = np.zeros((*rollout_shape, obs_dim), dtype=np.float32)
+    # s' of each step, unnormalised, for the bonus: at an episode's end its last observation, not the reset one.
+    next_raw_obs_buf = np.zeros((*rollout_shape, obs_dim))
+
+    global_step, first_iteration = 0, 1
+    if checkpoints:  # everything but the envs, which start fresh episodes (the open ones are dropped)
+        with checkpoint_fit(args.resume):
+            restore_ppo(checkpoints, agent, optimizer, seed_params, obs_rms, reward_scaler.return_rms, generators, rngs)
+            restore_rnd(checkpoints, rnd_predictor, rnd_target, rnd_optimizer, rnd_params, rnd_obs_rms)
+            exploration_scaler.return_rms.load_state_dicts([checkpoint["bonus_rms"] for checkpoint in checkpoints])
+        global_step, first_iteration = checkpoints[0]["global_step"], checkpoints[0]["iteration"] + 1
+        print(f"resuming {' '.join(run_dirs)} at step {global_step}", flush=True)
+
+    writers, run_provenance = open_writers(run_dirs, vars(args), seeds, global_step, resumed=checkpoints is not None)
+    stop_signals = catch_stop_signals()
+
+    start_step, start_time = global_step, time.time()
+    last_print = start_time
+    recent_returns = [deque(maxlen=10) for _ in seeds]
+    raw_obs, _ = envs.reset(seed=[seed + global_step + env_idx for seed in seeds for env_idx in range(num_envs)])
+    raw_obs = raw_obs.reshape(num_seeds, num_envs, obs_dim)
+    obs_rms.update(raw_obs)
+    next_obs = normalize(raw_obs)
+
+    for iteration in range(first_iteration, num_iterations + 1):
+        if args.anneal_lr:
+            optimizer.param_groups[0]["lr"] = (1.0 - (iteration - 1.0) / num_iterations) * args.learning_rate
+        actor = agent.numpy_actor()
+        bootstrap_buf[:] = False
+
+        # The rollout
+        for step in range(args.num_steps):
+            global_step += num_envs
+            obs_buf[step] = next_obs
+            action = sample_action(actor, next_obs, rngs)
+            actions_buf[step] = action  # stored unclipped: the log-prob is of what the policy sampled
+            raw_obs, reward, terminations, truncations, infos = envs.step(
+                np.clip(action, act_low, act_high).reshape(num_seeds * num_envs, act_dim))
+            rewards_buf[step] = reward.reshape(num_seeds, num_envs)
+            dones_buf[step] = (terminations | truncations).reshape(num_seeds, num_envs)
+            terminations_buf[step] = terminations.reshape(num_seeds, num_envs)
+            raw_obs = raw_obs.reshape(num_seeds, num_envs, obs_dim)
+            next_raw_obs_buf[step] = raw_obs
+            obs_rms.update(raw_obs)
+            next_obs = normalize(raw_obs)
+
+            if dones_buf[step].any():
+                for env_idx in np.flatnonzero(dones_buf[step]):  # (seed, env) in row-major order, as in envs
+                    next_raw_obs_buf[step].reshape(-1, obs_dim)[env_idx] = infos["final_obs"][env_idx]
+                bootstrap_buf[step] = truncation_bootstraps(terminations, truncations,
+                                                            args.episodic).reshape(num_seeds, num_envs)
+                if bootstrap_buf[step].any():
+                    final_obs = np.stack([obs if obs is not None else np.zeros(obs_dim) for obs in infos["final_obs"]])
+                    final_obs_buf[step] = normalize(final_obs.reshape(num_seeds, num_envs, obs_dim))
+                episode = infos["final_info"]["episode"]
+                for env_idx in np.flatnonzero(infos["final_info"]["_episode"]):
+                    seed_index = env_idx // num_envs
+                    recent_returns[seed_index].append(float(episode["r"][env_idx]))
+                    writers[seed_index].add_scalar("charts/episodic_return", episode["r"][env_idx], global_step)
+                    writers[seed_index].add_scalar("charts/episodic_length", episode["l"][env_idx], global_step)
+
+        # The bonus: r_exp of the whole rollout in one batch
+        raw_r_exp, rnd_inputs = exploration_bonus(rnd_predictor, rnd_target, rnd_obs_rms, next_raw_obs_buf)
+        r_exp = exploration_scaler(raw_r_exp.astype(np.float64), terminations_buf)
+
+        # The reward: Eq. (7) with nu = 1, each term divided by the running std of its discounted return
+        r_ext = reward_scaler(rewards_buf, terminations_buf)
+        rewards = r_ext + args.rnd_coef * r_exp
+
+        # --- values and advantages ---
+        # Values and log-probs of the whole rollout in one batch, from the networks that acted; each
+        # seed's batch is its (steps x envs) transitions in time order.
+        b_obs = torch.from_numpy(seed_major(obs_buf))
+        b_actions = torch.from_numpy(seed_major(actions_buf))
+        with torch.no_grad():
+            b_logprobs = agent.log_prob(b_obs, b_actions)
+            values = agent.get_value(b_obs).numpy().reshape(num_seeds, args.num_steps, num_envs)
+            values = values.transpose(1, 0, 2).astype(np.float64)
+            next_value = agent.get_value(torch.from_numpy(next_obs)).numpy().astype(np.float64)
+            if bootstrap_buf.any():
+                final_values = agent.get_value(torch.from_numpy(seed_major(final_obs_buf))).numpy()
+                final_values = final_values.reshape(num_seeds, args.num_steps, num_envs).transpose(1, 0, 2)
+                rewards[bootstrap_buf] += args.gamma * final_values[bootstrap_buf]
+
+        advantages = compute_advantages(rewards, values, next_value, dones_buf, args.gamma, args.gae_lambda)
+        check_finite("advantages", advantages, global_step)
+        returns = advantages + values
+
+        b_advantages = torch.from_numpy(seed_major(advantages).astype(np.float32))
+        b_returns = torch.from_numpy(seed_major(returns).astype(np.float32))
+        b_values = torch.from_numpy(seed_major(values).astype(np.float32))
+        # ---
+
+        trained_idx, num_epochs = torch.arange(batch_size), args.update_epochs  # every transition trains
+
+        # --- ppo update ---
+        # Optimise the clipped surrogate L^CLIP and the clipped value loss of the PPO paper; each seed's
+        # loss is its own mean over its own minibatch, and their sum gives each seed its own gradient.
+        each_seed = torch.arange(num_seeds).unsqueeze(1)  # indexes (S, batch) with perm
+        updating, all_updating = torch.ones(num_seeds, dtype=torch.bool), True  # False once a seed's target-KL stop is hit
+        clipped_fraction, epochs_done = torch.zeros(num_seeds), torch.zeros(num_seeds)
+        logged = {}  # each seed's figures of the last minibatch it trained on, as CleanRL logs them
+        for _ in range(num_epochs):
+            # Shuffle once per epoch; the minibatches are then contiguous slices (views, no copies).
+            perm = trained_idx[torch.stack([torch.randperm(len(trained_idx), generator=generator) for generator in generators])]
+            e_obs, e_actions, e_logprobs = b_obs[each_seed, perm], b_actions[each_seed, perm], b_logprobs[each_seed, perm]
+            e_advantages, e_returns, e_values = (b_advantages[each_seed, perm], b_returns[each_seed, perm],
+                                                 b_values[each_seed, perm])
+            ratios = []  # detached, for the clip fraction, counted once per epoch
+            for start in range(0, minibatch_size * args.num_minibatches, minibatch_size):
+                mb = slice(start, start + minibatch_size)
+                logratio = agent.log_prob(e_obs[:, mb], e_actions[:, mb]) - e_logprobs[:, mb]
+                ratio = logratio.exp()
+                ratios.append(ratio.detach())
+
+                mb_advantages = e_advantages[:, mb]
+                if args.norm_adv:
+                    mb_advantages = ((mb_advantages - mb_advantages.mean(1, keepdim=True))
+                                     / (mb_advantages.std(1, keepdim=True) + 1e-8))
+                pg_loss = torch.max(-mb_advantages * ratio,
+                                    -mb_advantages * torch.clamp(ratio, 1 - args.clip_coef, 1 + args.clip_coef)).mean(1)
+
+                new_value = agent.get_value(e_obs[:, mb])
+                if args.clip_vloss:
+                    v_clipped = e_values[:, mb] + torch.clamp(new_value - e_values[:, mb], -args.clip_coef, args.clip_coef)
+                    v_loss = 0.5 * torch.max((new_value - e_returns[:, mb]).pow(2),
+                                             (v_clipped - e_returns[:, mb]).pow(2)).mean(1)
+                else:
+                    v_loss = 0.5 * (new_value - e_returns[:, mb]).pow(2).mean(1)
+
+                entropy = agent.entropy()
+                loss = pg_loss - args.ent_coef * entropy + args.vf_coef * v_loss
+                flat_grad.zero_()
+                loss.sum().backward()
+                clip_grad_norms(flat_grad, args.max_grad_norm)
+                if not all_updating:  # Adam skips a seed whose target-KL stop was hit
+                    for seed_param, seed_updating in zip(seed_params, updating.tolist()):
+                        seed_param.grad = seed_param.grad if seed_updating else None
+                optimizer.step()
+                if not all_updating:
+                    for seed_param, grad_row in zip(seed_params, flat_grad):
+                        seed_param.grad = grad_row
+
+            with torch.no_grad():  # of the epoch's last minibatch, as CleanRL logs and checks it
+                approx_kl = ((ratio - 1) - logratio).mean(1)  # http://joschu.net/blog/kl-approx.html
+                for name, value in (("policy_loss", pg_loss), ("value_loss", v_loss), ("entropy", entropy),
+                                    ("approx_kl", approx_kl)):
+                    logged[name] = torch.where(updating, value.detach(), logged.get(name, value.detach()))
+                clipped_fraction += ((torch.cat(ratios, 1) - 1.0).abs() > args.clip_coef).float().mean(1) * updating
+                epochs_done += updating
+            if args.target_kl is not None:
+                updating &= logged["approx_kl"] <= args.target_kl
+                all_updating = bool(updating.all())
+                if not updating.any():
+                    break
+        # ---
+        check_finite("loss", [logged["policy_loss"].numpy(), logged["value_loss"].numpy()], global_step)
+        check_finite("parameters", [p.detach().numpy() for p in seed_params], global_step)
+        rnd_loss = train_predictor(rnd_predictor, rnd_target, rnd_optimizer, rnd_inputs, args.update_epochs,
+                                   args.rnd_num_minibatches, args.update_proportion, generators)
+        check_finite("RND loss", rnd_loss, global_step)
+
+        # Logging and the checkpoint
+        sps = int((global_step - start_step) / (time.time() - start_time))
+        log_ppo_update(writers, global_step, optimizer.param_groups[0]["lr"], logged, clipped_fraction, epochs_done,
+                       returns, values, sps)
+        log_rnd(writers, global_step, raw_r_exp, r_exp, rnd_loss)
+        for writer in writers:
+            writer.flush()  # an interrupted run keeps every finished iteration's curve
+        if iteration % args.save_every == 0 or iteration == num_iterations or stop_signals:
+            save_checkpoints(run_dirs, [{
+                **run_state("ppo_rnd", vars(args), run_dirs, run_provenance, seeds[k], iteration, global_step),
+                **ppo_state(k, agent, optimizer, seed_params, obs_rms, reward_scaler.return_rms, generators[k], rngs[k]),
+                **rnd_state(k, rnd_predictor, rnd_target, rnd_optimizer, rnd_params, rnd_obs_rms),
+                "bonus_rms": exploration_scaler.return_rms.state_dict(k)}
+                for k in range(num_seeds)])
+        if time.time() - last_print >= 10 or iteration in (1, num_iterations):
+            last_print = time.time()
+            print_progress(global_step, args.total_timesteps, recent_returns, sps)
+        if iteration < num_iterations:
+            stop_if_signalled(stop_signals, envs, global_step, run_dirs)
+
+    envs.close()
+    for writer in writers:
+        writer.close()
+
+
+# ==================================================================================================
+# Run plumbing: argument checks, run directories, logging, checkpoints and resume. Nothing below
+# changes what the agent computes.
+# ==================================================================================================
+
+
+def check_args(args: Args) -> None:
+    """Stop with a one-line error naming the first bad value, before anything is built."""
+    for flag in ("total_timesteps", "num_envs", "num_steps", "num_minibatches", "update_epochs",
+                 "torch_threads", "save_every", "learning_rate", "clip_coef", "max_grad_norm", "num_seeds",
+                 "rnd_lr", "rnd_output_dim", "rnd_num_minibatches"):
+        if not getattr(args, flag) > 0:
+            sys.exit(f"error: --{flag.replace('_', '-')} must be > 0, got {getattr(args, flag)}")
+    for flag in ("ent_coef", "vf_coef", "rnd_coef"):
+        if not getattr(args, flag) >= 0:
+            sys.exit(f"error: --{flag.replace('_', '-')} must be >= 0, got {getattr(args, flag)}")
+    if args.seed < 0:
+        sys.exit(f"error: --seed must be >= 0, got {args.seed}")
+    if args.track and args.num_seeds > 1:
+        sys.exit(f"error: --track logs one W&B run per process; it needs --num-seeds 1, got {args.num_seeds}")
+    if not args.exp_name or "/" in args.exp_name:
+        sys.exit(f"error: --exp-name {args.exp_name!r} must be a non-empty name without '/'")
+    if not 0 < args.gamma <= 1:
+        sys.exit(f"error: --gamma must be in (0, 1], got {args.gamma}")
+    if not 0 <= args.gae_lambda <= 1:
+        sys.exit(f"error: --gae-lambda must be in [0, 1], got {args.gae_lambda}")
+    if args.target_kl is not None and not args.target_kl > 0:
+        sys.exit(f"error: --target-kl must be > 0, got {args.target_kl}")
+    if not 0 < args.update_proportion <= 1:
+        sys.exit(f"error: --update-proportion must be in (0, 1], got {args.update_proportion}")
+    batch_size = args.num_envs * args.num_steps
+    if args.rnd_num_minibatches > batch_size:
+        sys.exit(f"error: --rnd-num-minibatches {args.rnd_num_minibatches} is more than the batch "
+                 f"(--num-envs x --num-steps = {batch_size})")
+    if batch_size % args.num_minibatches:
+        sys.exit(f"error: the batch (--num-envs x --num-steps = {batch_size}) is not divisible by "
+                 f"--num-minibatches {args.num_minibatches}")
+    if args.total_timesteps < batch_size:
+        sys.exit(f"error: --total-timesteps {args.total_timesteps} is less than one rollout "
+                 f"(--num-envs x --num-steps = {batch_size})")
+    if args.env not in gym.registry:
+        close = difflib.get_close_matches(args.env, list(gym.registry), n=3, cutoff=0.6)
+        hint = f"; did you mean {' or '.join(close)}?" if close else "; see gymnasium.registry for ids"
+        sys.exit(f"error: unknown --env {args.env!r}{hint}")
+
+
+def check_spaces(envs: gym.vector.VectorEnv, env_id: str) -> None:
+    """This agent is for continuous control: a flat Box observation and a Box action."""
+    obs_space, act_space = envs.single_observation_space, envs.single_action_space
+    if not isinstance(act_space, gym.spaces.Box):
+        sys.exit(f"error: --env {env_id} has a {type(act_space).__name__} action space; only Box "
+                 "(continuous) actions are supported")
+    if not (isinstance(obs_space, gym.spaces.Box) and len(obs_space.shape) == 1):
+        sys.exit(f"error: --env {env_id} has observation space {obs_space}; only flat Box "
+                 "observations are supported")
+
+
+def start_run(script: str) -> tuple[Args, list[int], list[str], list[dict] | None]:
+    """The run's flags (a resumed run's own), its seeds, one run directory per seed, and the seeds'
+    checkpoints when it resumes (None for a new run); W&B is started here with --track."""
+    args, unknown = tyro.cli(Args, return_unknown_args=True)
+    if unknown:
+        sys.exit(f"error: unrecognized arguments: {' '.join(unknown)} (see --help)")
+    checkpoints = None
+    if args.resume:
+        run_dirs, checkpoints = load_checkpoints(args.resume, script)
+        args = resumed_args(args, checkpoints[0], given_flags(sys.argv[1:]))
+    check_args(args)
+    seeds = [args.seed + index for index in range(args.num_seeds)]
+    run_names = [f"{args.env}__{args.exp_name}__{seed}__{int(time.time())}" for seed in seeds]
+    if not args.resume:
+        run_dirs = []
+        for run_name in run_names:  # never mix two runs' event files (same flags, same second)
+            run_dir, duplicate = os.path.join(args.runs_dir, run_name), 0
+            while os.path.exists(run_dir):
+                duplicate += 1
+                run_dir = os.path.join(args.runs_dir, f"{run_name}_{duplicate}")
+            run_dirs.append(run_dir)
+    if args.track:
+        try:
+            import wandb
+        except ImportError:
+            sys.exit("error: --track needs wandb: pip install wandb")
+        wandb.init(project=args.wandb_project_name, entity=args.wandb_entity, sync_tensorboard=True,
+                   config=vars(args), name=run_names[0], save_code=True)
+    return args, seeds, run_dirs, checkpoints
+
+
+def open_writers(run_dirs: list[str], flags: dict, seeds: list[int], global_step: int,
+                 resumed: bool) -> tuple[list[SummaryWriter], dict]:
+    """One TensorBoard writer per seed, with the hyper-parameters (once) and the provenance (at every
+    start: on resume the code may have moved on). On resume, purge_step drops what the interrupted
+    process logged after its checkpoint."""
+    writers = [SummaryWriter(run_dir, purge_step=global_step + 1 if resumed else None) for run_dir in run_dirs]
+    if not resumed:
+        for writer, seed in zip(writers, seeds):
+            writer.add_text("hyperparameters", "|param|value|\n|-|-|\n"
+                            + "\n".join(f"|{key}|{value}|" for key, value in {**flags, "seed": seed}.items()))
+    run_provenance = provenance()
+    for writer in writers:
+        writer.add_text("provenance", "|what|value|\n|-|-|\n" + "\n".join(f"|{key}|{value}|" for key, value in
+                                                                           run_provenance.items()), global_step)
+    return writers, run_provenance
+
+
+def catch_stop_signals() -> list[str]:
+    """SIGTERM, or SIGUSR1 (what SLURM sends before a time limit with --signal): the loop finishes its
+    iteration, writes the checkpoint and stops, so that --resume loses nothing. The returned list
+    fills with the signals' names."""
+    stop_signals = []
+    for stop in (signal.SIGTERM, signal.SIGUSR1):
+        signal.signal(stop, lambda number, frame: stop_signals.append(signal.Signals(number).name))
+    return stop_signals
+
+
 def check_finite(name: str, value, global_step: int) -> None:
     """Stop at the first non-finite value, before it reaches a checkpoint: the last one stays good. With
     several seeds in the process all of them stop (each keeps its last checkpoint)."""
     if not np.all(np.isfinite(value)):
         sys.exit(f"error: non-finite {name} at step {global_step}; the run stopped and its last checkpoint "
                  "(from before this iteration) is kept")
+
+
+def log_ppo_update(writers: list[SummaryWriter], global_step: int, learning_rate: float, logged: dict,
+                   clipped_fraction: torch.Tensor, epochs_done: torch.Tensor, returns: np.ndarray,
+                   values: np.ndarray, sps: int) -> None:
+    """The update's figures under CleanRL's tags, per seed (its losses only if its policy was updated)."""
+    for seed_index, writer in enumerate(writers):
+        var_returns = np.var(returns[:, seed_index])
+        explained_var = (np.nan if var_returns == 0 else
+                         1 - np.var(returns[:, seed_index] - values[:, seed_index]) / var_returns)
+        writer.add_scalar("charts/learning_rate", learning_rate, global_step)
+        if logged:
+            for name in ("value_loss", "policy_loss", "entropy", "approx_kl"):
+                writer.add_scalar(f"losses/{name}", logged[name][seed_index].item(), global_step)
+            writer.add_scalar("losses/clipfrac", (clipped_fraction / epochs_done)[seed_index].item(), global_step)
+        writer.add_scalar("losses/explained_variance", explained_var, global_step)
+        writer.add_scalar("charts/SPS", sps, global_step)
+
+
+def log_rnd(writers: list[SummaryWriter], global_step: int, raw_r_exp: np.ndarray, r_exp: np.ndarray,
+            rnd_loss: np.ndarray) -> None:
+    for seed_index, writer in enumerate(writers):
+        writer.add_scalar("charts/intrinsic_reward_raw", raw_r_exp[:, seed_index].mean(), global_step)
+        writer.add_scalar("charts/intrinsic_reward", r_exp[:, seed_index].mean(), global_step)
+        writer.add_scalar("losses/rnd_loss", rnd_loss[seed_index], global_step)
+
+
+def print_progress(global_step: int, total_timesteps: int, recent_returns: list[deque], sps: int) -> None:
+    mean_return = " ".join(f"{np.mean(r):9.1f}" if r else "      n/a" for r in recent_returns)
+    eta = (total_timesteps - global_step) / max(sps, 1)
+    print(f"step {global_step:>9}/{total_timesteps}  return(last 10) {mean_return}  "
+          f"SPS {sps:5d}  ETA {eta / 60:6.1f} min", flush=True)
+
+
+def stop_if_signalled(stop_signals: list[str], envs: gym.vector.VectorEnv, global_step: int, run_dirs: list[str]) -> None:
+    """Stop after a stop signal's checkpoint, saying how to continue."""
+    if stop_signals:
+        envs.close()
+        sys.exit(f"error: stopped by {stop_signals[0]} at step {global_step}, its checkpoint written: continue "
+                 f"with --resume {run_dirs[0]}")
+
+
+def run_state(script: str, flags: dict, run_dirs: list[str], run_provenance: dict, seed: int, iteration: int,
+              global_step: int) -> dict:
+    """What every checkpoint holds about its run: whose it is, its flags, its sibling seeds, where it is."""
+    return {"script": script, "args": flags, "run_names": [os.path.basename(d) for d in run_dirs],
+            "provenance": run_provenance, "seed": seed, "iteration": iteration, "global_step": global_step}
+
+
+def seed_rows(state: dict, seed_index: int) -> dict:
+    """One seed's rows of a state_dict whose tensors all have a leading seed axis: what a 1-seed run saves."""
+    return {name: tensor[seed_index:seed_index + 1].clone() for name, tensor in state.items()}
+
+
+def stacked_rows(states: list[dict]) -> dict:
+    """The seeds' state_dicts (seed_rows of each), stacked back along the seed axis."""
+    return {name: torch.cat([state[name] for state in states]) for name in states[0]}
+
+
+def restore_optimizer(optimizer: torch.optim.Optimizer, seed_params: list[nn.Parameter], states: list[dict]) -> None:
+    """Each seed's Adam state (one flat parameter per seed), from its own checkpoint."""
+    for seed_param, state in zip(seed_params, states):
+        optimizer.state[seed_param] = {key: value.clone() for key, value in state.items()}
+
+
+def ppo_state(k: int, agent: Agent, optimizer: torch.optim.Optimizer, seed_params: list[nn.Parameter],
+              obs_rms: RunningMeanStd, reward_rms: RunningMeanStd, generator: torch.Generator,
+              rng: np.random.Generator) -> dict:
+    """Seed k's PPO core, as a 1-seed run saves its own."""
+    return {"agent": seed_rows(agent.state_dict(), k), "optimizer": optimizer.state[seed_params[k]],
+            "obs_rms": obs_rms.state_dict(k), "reward_rms": reward_rms.state_dict(k),
+            "torch_rng": generator.get_state(), "numpy_rng": rng.bit_generator.state}
+
+
+def restore_ppo(checkpoints: list[dict], agent: Agent, optimizer: torch.optim.Optimizer, seed_params: list[nn.Parameter],
+                obs_rms: RunningMeanStd, reward_rms: RunningMeanStd, generators: list[torch.Generator],
+                rngs: list[np.random.Generator]) -> None:
+    agent.load_state_dict(stacked_rows([checkpoint["agent"] for checkpoint in checkpoints]))
+    restore_optimizer(optimizer, seed_params, [checkpoint["optimizer"] for checkpoint in checkpoints])
+    obs_rms.load_state_dicts([checkpoint["obs_rms"] for checkpoint in checkpoints])
+    reward_rms.load_state_dicts([checkpoint["reward_rms"] for checkpoint in checkpoints])
+    for generator, rng, checkpoint in zip(generators, rngs, checkpoints):
+        generator.set_state(checkpoint["torch_rng"])
+        rng.bit_generator.state = checkpoint["numpy_rng"]
+
+
+def rnd_state(k: int, rnd_predictor: SeedMLP, rnd_target: SeedMLP, rnd_optimizer: torch.optim.Optimizer,
+              rnd_params: list[nn.Parameter], rnd_obs_rms: RunningMeanStd) -> dict:
+    """Seed k's RND: f^, f, f^'s Adam state and RND's input statistics."""
+    return {"rnd_predictor": seed_rows(rnd_predictor.state_dict(), k), "rnd_target": seed_rows(rnd_target.state_dict(), k),
+            "rnd_optimizer": rnd_optimizer.state[rnd_params[k]], "rnd_obs_rms": rnd_obs_rms.state_dict(k)}
+
+
+def restore_rnd(checkpoints: list[dict], rnd_predictor: SeedMLP, rnd_target: SeedMLP, rnd_optimizer: torch.optim.Optimizer,
+                rnd_params: list[nn.Parameter], rnd_obs_rms: RunningMeanStd) -> None:
+    rnd_predictor.load_state_dict(stacked_rows([checkpoint["rnd_predictor"] for checkpoint in checkpoints]))
+    rnd_target.load_state_dict(stacked_rows([checkpoint["rnd_target"] for checkpoint in checkpoints]))
+    restore_optimizer(rnd_optimizer, rnd_params, [checkpoint["rnd_optimizer"] for checkpoint in checkpoints])
+    rnd_obs_rms.load_state_dicts([checkpoint["rnd_obs_rms"] for checkpoint in checkpoints])
+
+
+@contextmanager
+def checkpoint_fit(resume_dir: str):
+    """A checkpoint that does not fit the networks built from its own flags stops with a one-line error."""
+    try:
+        yield
+    except (KeyError, RuntimeError, ValueError) as error:
+        sys.exit(f"error: {resume_dir}/checkpoint.pt does not fit this run ({type(error).__name__}); nothing was changed")
 
 
 def save_checkpoints(run_dirs: list[str], checkpoints: list[dict]) -> None:
@@ -583,316 +1014,6 @@ def resumed_args(given: Args, checkpoint: dict, written: set[str]) -> Args:
             sys.exit(f"error: --resume continues a run with its own flags, but --{name.replace('_', '-')} {value} "
                      f"differs from the run's {getattr(saved, name)}")
     return saved
-
-
-def main() -> None:
-    args, unknown = tyro.cli(Args, return_unknown_args=True)
-    if unknown:
-        sys.exit(f"error: unrecognized arguments: {' '.join(unknown)} (see --help)")
-    checkpoints = None
-    if args.resume:
-        run_dirs, checkpoints = load_checkpoints(args.resume, "ppo_rnd")
-        args = resumed_args(args, checkpoints[0], given_flags(sys.argv[1:]))
-    check_args(args)
-    num_seeds, num_envs = args.num_seeds, args.num_envs
-    seeds = [args.seed + index for index in range(num_seeds)]
-    batch_size = num_envs * args.num_steps  # per seed
-    minibatch_size = batch_size // args.num_minibatches
-    num_iterations = args.total_timesteps // batch_size
-    run_names = [f"{args.env}__{args.exp_name}__{seed}__{int(time.time())}" for seed in seeds]
-    if not args.resume:
-        run_dirs = []
-        for run_name in run_names:  # never mix two runs' event files (same flags, same second)
-            run_dir, duplicate = os.path.join(args.runs_dir, run_name), 0
-            while os.path.exists(run_dir):
-                duplicate += 1
-                run_dir = os.path.join(args.runs_dir, f"{run_name}_{duplicate}")
-            run_dirs.append(run_dir)
-    if args.track:
-        try:
-            import wandb
-        except ImportError:
-            sys.exit("error: --track needs wandb: pip install wandb")
-        wandb.init(project=args.wandb_project_name, entity=args.wandb_entity, sync_tensorboard=True,
-                   config=vars(args), name=run_names[0], save_code=True)
-
-    random.seed(args.seed)
-    np.random.seed(args.seed)
-    torch.manual_seed(args.seed)
-    torch.set_num_threads(args.torch_threads)
-    rngs = [np.random.default_rng(seed) for seed in seeds]  # each seed's action noise
-    generators = [torch.Generator().manual_seed(seed) for seed in seeds]  # each seed's weights, then minibatches
-
-    # SAME_STEP autoreset: the step that ends an episode already returns the next episode's first
-    # observation (the last one is in infos["final_obs"]), so no dummy cross-episode transition exists.
-    # One vector env holds every seed's envs: env j of seed k is env k * num_envs + j.
-    try:
-        envs = gym.vector.SyncVectorEnv([make_env(args.env, args.episodic) for _ in range(num_seeds * num_envs)],
-                                        autoreset_mode=gym.vector.AutoresetMode.SAME_STEP, copy=False)
-    except gym.error.Error as error:  # e.g. a registered task whose dependencies are not installed
-        sys.exit(f"error: --env {args.env} cannot be made: {str(error).splitlines()[0]}")
-    check_spaces(envs, args.env)
-    obs_dim = envs.single_observation_space.shape[0]
-    act_dim = envs.single_action_space.shape[0]
-    act_low, act_high = envs.single_action_space.low, envs.single_action_space.high
-
-    agent = Agent(obs_dim, act_dim, generators)
-    seed_params, flat_grad = flatten_parameters(agent)
-    optimizer = torch.optim.Adam(seed_params, lr=args.learning_rate, eps=1e-5, fused=True)
-    rnd_target = rnd_network(obs_dim, args.rnd_output_dim, generators).requires_grad_(False)  # f: fixed for ever
-    rnd_predictor = rnd_network(obs_dim, args.rnd_output_dim, generators)
-    rnd_params, _ = flatten_parameters(rnd_predictor)
-    rnd_optimizer = torch.optim.Adam(rnd_params, lr=args.rnd_lr, fused=True)
-    rnd_obs_rms = RunningMeanStd(num_seeds, (obs_dim,))
-
-    # Observation normalisation (CleanRL's NormalizeObservation + clip to [-10, 10]). MuJoCo state
-    # components differ in scale by orders of magnitude; with an episodic reward the critic must
-    # regress a return that appears only at the end from these inputs, so badly scaled inputs cost more.
-    obs_rms = RunningMeanStd(num_seeds, (obs_dim,))
-    normalize = partial(obs_rms.normalize, clip=10.0)
-
-    # Reward scaling (CleanRL's NormalizeReward): see ReturnScaler. The bonus gets its own scaler: the
-    # reference RND divides it by the running std of its discounted return.
-    reward_scaler = ReturnScaler(num_seeds, num_envs, args.gamma)
-    bonus_scaler = ReturnScaler(num_seeds, num_envs, args.gamma)
-
-    rollout_shape = (args.num_steps, num_seeds, num_envs)
-    obs_buf = np.zeros((*rollout_shape, obs_dim), dtype=np.float32)
-    actions_buf = np.zeros((*rollout_shape, act_dim), dtype=np.float32)
-    rewards_buf = np.zeros(rollout_shape)
-    dones_buf = np.zeros(rollout_shape, dtype=bool)
-    terminations_buf = np.zeros(rollout_shape, dtype=bool)  # true ends only, for the reward scalers (as CleanRL's)
-    # Steps whose value target bootstraps from the value of the episode's last observation.
-    bootstrap_buf = np.zeros(rollout_shape, dtype=bool)
-    final_obs_buf = np.zeros((*rollout_shape, obs_dim), dtype=np.float32)
-    # s' of each step, unnormalised, for the bonus: at an episode's end its last observation, not the reset one.
-    next_raw_obs_buf = np.zeros((*rollout_shape, obs_dim))
-
-    global_step, first_iteration = 0, 1
-    if checkpoints:  # everything but the envs, which start fresh episodes (the open ones are dropped)
-        try:
-            agent.load_state_dict(stacked_rows([checkpoint["agent"] for checkpoint in checkpoints]))
-            for seed_param, checkpoint in zip(seed_params, checkpoints):
-                optimizer.state[seed_param] = {key: value.clone() for key, value in checkpoint["optimizer"].items()}
-            obs_rms.load_state_dicts([checkpoint["obs_rms"] for checkpoint in checkpoints])
-            reward_scaler.return_rms.load_state_dicts([checkpoint["reward_rms"] for checkpoint in checkpoints])
-            rnd_predictor.load_state_dict(stacked_rows([checkpoint["rnd_predictor"] for checkpoint in checkpoints]))
-            rnd_target.load_state_dict(stacked_rows([checkpoint["rnd_target"] for checkpoint in checkpoints]))
-            for rnd_param, checkpoint in zip(rnd_params, checkpoints):
-                rnd_optimizer.state[rnd_param] = {key: value.clone() for key, value in checkpoint["rnd_optimizer"].items()}
-            rnd_obs_rms.load_state_dicts([checkpoint["rnd_obs_rms"] for checkpoint in checkpoints])
-            bonus_scaler.return_rms.load_state_dicts([checkpoint["bonus_rms"] for checkpoint in checkpoints])
-            for generator, rng, checkpoint in zip(generators, rngs, checkpoints):
-                generator.set_state(checkpoint["torch_rng"])
-                rng.bit_generator.state = checkpoint["numpy_rng"]
-        except (KeyError, RuntimeError, ValueError) as error:
-            sys.exit(f"error: {args.resume}/checkpoint.pt does not fit this run ({type(error).__name__}); "
-                     "nothing was changed")
-        global_step, first_iteration = checkpoints[0]["global_step"], checkpoints[0]["iteration"] + 1
-        print(f"resuming {' '.join(run_dirs)} at step {global_step}", flush=True)
-
-    # On resume, purge_step drops what the interrupted process logged after its checkpoint.
-    writers = [SummaryWriter(run_dir, purge_step=global_step + 1 if checkpoints else None) for run_dir in run_dirs]
-    if not checkpoints:
-        for writer, seed in zip(writers, seeds):
-            writer.add_text("hyperparameters", "|param|value|\n|-|-|\n"
-                            + "\n".join(f"|{key}|{value}|" for key, value in {**vars(args), "seed": seed}.items()))
-    run_provenance = provenance()  # again on resume, at the resumed step: the code may have moved on
-    for writer in writers:
-        writer.add_text("provenance", "|what|value|\n|-|-|\n" + "\n".join(f"|{key}|{value}|" for key, value in
-                                                                           run_provenance.items()), global_step)
-
-    # SIGTERM, or SIGUSR1 (what SLURM sends before a time limit with --signal): finish this iteration,
-    # write the checkpoint and stop, so that --resume loses nothing.
-    stop_signals = []
-    for stop in (signal.SIGTERM, signal.SIGUSR1):
-        signal.signal(stop, lambda number, frame: stop_signals.append(signal.Signals(number).name))
-
-    start_step, start_time = global_step, time.time()
-    last_print = start_time
-    recent_returns = [deque(maxlen=10) for _ in seeds]
-    raw_obs, _ = envs.reset(seed=[seed + global_step + env_idx for seed in seeds for env_idx in range(num_envs)])
-    raw_obs = raw_obs.reshape(num_seeds, num_envs, obs_dim)
-    obs_rms.update(raw_obs)
-    next_obs = normalize(raw_obs)
-
-    for iteration in range(first_iteration, num_iterations + 1):
-        if args.anneal_lr:
-            optimizer.param_groups[0]["lr"] = (1.0 - (iteration - 1.0) / num_iterations) * args.learning_rate
-        actor = agent.numpy_actor()
-        bootstrap_buf[:] = False
-
-        for step in range(args.num_steps):
-            global_step += num_envs
-            obs_buf[step] = next_obs
-            action = sample_action(actor, next_obs, rngs)
-            actions_buf[step] = action  # stored unclipped: the log-prob is of what the policy sampled
-            raw_obs, reward, terminations, truncations, infos = envs.step(
-                np.clip(action, act_low, act_high).reshape(num_seeds * num_envs, act_dim))
-            rewards_buf[step] = reward.reshape(num_seeds, num_envs)
-            dones_buf[step] = (terminations | truncations).reshape(num_seeds, num_envs)
-            terminations_buf[step] = terminations.reshape(num_seeds, num_envs)
-            raw_obs = raw_obs.reshape(num_seeds, num_envs, obs_dim)
-            next_raw_obs_buf[step] = raw_obs
-            obs_rms.update(raw_obs)
-            next_obs = normalize(raw_obs)
-
-            if dones_buf[step].any():
-                for env_idx in np.flatnonzero(dones_buf[step]):  # (seed, env) in row-major order, as in envs
-                    next_raw_obs_buf[step].reshape(-1, obs_dim)[env_idx] = infos["final_obs"][env_idx]
-                bootstrap_buf[step] = truncation_bootstraps(terminations, truncations,
-                                                            args.episodic).reshape(num_seeds, num_envs)
-                if bootstrap_buf[step].any():
-                    final_obs = np.stack([obs if obs is not None else np.zeros(obs_dim) for obs in infos["final_obs"]])
-                    final_obs_buf[step] = normalize(final_obs.reshape(num_seeds, num_envs, obs_dim))
-                episode = infos["final_info"]["episode"]
-                for env_idx in np.flatnonzero(infos["final_info"]["_episode"]):
-                    seed_index = env_idx // num_envs
-                    recent_returns[seed_index].append(float(episode["r"][env_idx]))
-                    writers[seed_index].add_scalar("charts/episodic_return", episode["r"][env_idx], global_step)
-                    writers[seed_index].add_scalar("charts/episodic_length", episode["l"][env_idx], global_step)
-
-        # The bonus of the whole rollout in one batch, from the predictor as it was while acting. The
-        # input statistics first take in this rollout, so even the first rollout's input is whitened.
-        seed_next_raw_obs = seed_major(next_raw_obs_buf)
-        rnd_obs_rms.update(seed_next_raw_obs)
-        rnd_inputs = rnd_input(seed_next_raw_obs, rnd_obs_rms)
-        raw_bonus = rnd_bonus(rnd_predictor, rnd_target, rnd_inputs).numpy()
-        raw_bonus = raw_bonus.reshape(num_seeds, args.num_steps, num_envs).transpose(1, 0, 2)
-        bonus = bonus_scaler(raw_bonus.astype(np.float64), terminations_buf)
-        scaled_rewards = reward_scaler(rewards_buf, terminations_buf) + args.rnd_coef * bonus  # Eq. (7), nu = 1
-
-        # Values and log-probs of the whole rollout in one batch, from the networks that acted; each
-        # seed's batch is its (steps x envs) transitions in time order.
-        b_obs = torch.from_numpy(seed_major(obs_buf))
-        b_actions = torch.from_numpy(seed_major(actions_buf))
-        with torch.no_grad():
-            b_logprobs = agent.log_prob(b_obs, b_actions)
-            values = agent.get_value(b_obs).numpy().reshape(num_seeds, args.num_steps, num_envs)
-            values = values.transpose(1, 0, 2).astype(np.float64)
-            next_value = agent.get_value(torch.from_numpy(next_obs)).numpy().astype(np.float64)
-            if bootstrap_buf.any():
-                final_values = agent.get_value(torch.from_numpy(seed_major(final_obs_buf))).numpy()
-                final_values = final_values.reshape(num_seeds, args.num_steps, num_envs).transpose(1, 0, 2)
-                scaled_rewards[bootstrap_buf] += args.gamma * final_values[bootstrap_buf]
-
-        advantages = compute_advantages(scaled_rewards, values, next_value, dones_buf, args.gamma, args.gae_lambda)
-        check_finite("advantages", advantages, global_step)
-        returns = advantages + values
-
-        b_advantages = torch.from_numpy(seed_major(advantages).astype(np.float32))
-        b_returns = torch.from_numpy(seed_major(returns).astype(np.float32))
-        b_values = torch.from_numpy(seed_major(values).astype(np.float32))
-
-        # Optimise the clipped surrogate (PPO paper's Eq. 7) and the clipped value loss; each seed's loss
-        # is its own mean over its own minibatch, and their sum gives each seed its own gradient.
-        each_seed = torch.arange(num_seeds).unsqueeze(1)  # indexes (S, batch) with perm
-        updating, all_updating = torch.ones(num_seeds, dtype=torch.bool), True  # False once a seed's target-KL stop is hit
-        clipped_fraction, epochs_done = torch.zeros(num_seeds), torch.zeros(num_seeds)
-        logged = {}  # each seed's figures of the last minibatch it trained on, as CleanRL logs them
-        for _ in range(args.update_epochs):
-            # Shuffle once per epoch; the minibatches are then contiguous slices (views, no copies).
-            perm = torch.stack([torch.randperm(batch_size, generator=generator) for generator in generators])
-            e_obs, e_actions, e_logprobs = b_obs[each_seed, perm], b_actions[each_seed, perm], b_logprobs[each_seed, perm]
-            e_advantages, e_returns, e_values = (b_advantages[each_seed, perm], b_returns[each_seed, perm],
-                                                 b_values[each_seed, perm])
-            ratios = []  # detached, for the clip fraction, counted once per epoch
-            for start in range(0, batch_size, minibatch_size):
-                mb = slice(start, start + minibatch_size)
-                logratio = agent.log_prob(e_obs[:, mb], e_actions[:, mb]) - e_logprobs[:, mb]
-                ratio = logratio.exp()
-                ratios.append(ratio.detach())
-
-                mb_advantages = e_advantages[:, mb]
-                if args.norm_adv:
-                    mb_advantages = ((mb_advantages - mb_advantages.mean(1, keepdim=True))
-                                     / (mb_advantages.std(1, keepdim=True) + 1e-8))
-                pg_loss = torch.max(-mb_advantages * ratio,
-                                    -mb_advantages * torch.clamp(ratio, 1 - args.clip_coef, 1 + args.clip_coef)).mean(1)
-
-                new_value = agent.get_value(e_obs[:, mb])
-                if args.clip_vloss:
-                    v_clipped = e_values[:, mb] + torch.clamp(new_value - e_values[:, mb], -args.clip_coef, args.clip_coef)
-                    v_loss = 0.5 * torch.max((new_value - e_returns[:, mb]).pow(2),
-                                             (v_clipped - e_returns[:, mb]).pow(2)).mean(1)
-                else:
-                    v_loss = 0.5 * (new_value - e_returns[:, mb]).pow(2).mean(1)
-
-                entropy = agent.entropy()
-                loss = pg_loss - args.ent_coef * entropy + args.vf_coef * v_loss
-                flat_grad.zero_()
-                loss.sum().backward()
-                clip_grad_norms(flat_grad, args.max_grad_norm)
-                if not all_updating:  # Adam skips a seed whose target-KL stop was hit
-                    for seed_param, seed_updating in zip(seed_params, updating.tolist()):
-                        seed_param.grad = seed_param.grad if seed_updating else None
-                optimizer.step()
-                if not all_updating:
-                    for seed_param, grad_row in zip(seed_params, flat_grad):
-                        seed_param.grad = grad_row
-
-            with torch.no_grad():  # of the epoch's last minibatch, as CleanRL logs and checks it
-                approx_kl = ((ratio - 1) - logratio).mean(1)  # http://joschu.net/blog/kl-approx.html
-                for name, value in (("policy_loss", pg_loss), ("value_loss", v_loss), ("entropy", entropy),
-                                    ("approx_kl", approx_kl)):
-                    logged[name] = torch.where(updating, value.detach(), logged.get(name, value.detach()))
-                clipped_fraction += ((torch.cat(ratios, 1) - 1.0).abs() > args.clip_coef).float().mean(1) * updating
-                epochs_done += updating
-            if args.target_kl is not None:
-                updating &= logged["approx_kl"] <= args.target_kl
-                all_updating = bool(updating.all())
-                if not updating.any():
-                    break
-        clipfrac = clipped_fraction / epochs_done
-
-        check_finite("loss", [logged["policy_loss"].numpy(), logged["value_loss"].numpy()], global_step)
-        check_finite("parameters", [p.detach().numpy() for p in seed_params], global_step)
-        rnd_loss = train_predictor(rnd_predictor, rnd_target, rnd_optimizer, rnd_inputs, args.update_epochs,
-                                   args.rnd_num_minibatches, args.update_proportion, generators)
-        check_finite("RND loss", rnd_loss, global_step)
-
-        sps = int((global_step - start_step) / (time.time() - start_time))
-        for seed_index, writer in enumerate(writers):
-            var_returns = np.var(returns[:, seed_index])
-            explained_var = (np.nan if var_returns == 0 else
-                             1 - np.var(returns[:, seed_index] - values[:, seed_index]) / var_returns)
-            writer.add_scalar("charts/learning_rate", optimizer.param_groups[0]["lr"], global_step)
-            for name in ("value_loss", "policy_loss", "entropy", "approx_kl"):
-                writer.add_scalar(f"losses/{name}", logged[name][seed_index].item(), global_step)
-            writer.add_scalar("losses/clipfrac", clipfrac[seed_index].item(), global_step)
-            writer.add_scalar("losses/explained_variance", explained_var, global_step)
-            writer.add_scalar("charts/SPS", sps, global_step)
-            writer.add_scalar("charts/intrinsic_reward_raw", raw_bonus[:, seed_index].mean(), global_step)
-            writer.add_scalar("charts/intrinsic_reward", bonus[:, seed_index].mean(), global_step)
-            writer.add_scalar("losses/rnd_loss", rnd_loss[seed_index], global_step)
-            writer.flush()  # an interrupted run keeps every finished iteration's curve
-        if iteration % args.save_every == 0 or iteration == num_iterations or stop_signals:
-            save_checkpoints(run_dirs, [{
-                "script": "ppo_rnd", "args": vars(args), "run_names": [os.path.basename(d) for d in run_dirs],
-                "provenance": run_provenance,
-                "seed": seeds[k], "iteration": iteration, "global_step": global_step,
-                "agent": seed_rows(agent.state_dict(), k),
-                "optimizer": optimizer.state[seed_params[k]], "obs_rms": obs_rms.state_dict(k),
-                "reward_rms": reward_scaler.return_rms.state_dict(k), "torch_rng": generators[k].get_state(),
-                "numpy_rng": rngs[k].bit_generator.state,
-                "rnd_predictor": seed_rows(rnd_predictor.state_dict(), k), "rnd_target": seed_rows(rnd_target.state_dict(), k),
-                "rnd_optimizer": rnd_optimizer.state[rnd_params[k]], "rnd_obs_rms": rnd_obs_rms.state_dict(k),
-                "bonus_rms": bonus_scaler.return_rms.state_dict(k)} for k in range(num_seeds)])
-
-        if time.time() - last_print >= 10 or iteration in (1, num_iterations):
-            last_print = time.time()
-            mean_return = " ".join(f"{np.mean(r):9.1f}" if r else "      n/a" for r in recent_returns)
-            eta = (args.total_timesteps - global_step) / max(sps, 1)
-            print(f"step {global_step:>9}/{args.total_timesteps}  return(last 10) {mean_return}  "
-                  f"SPS {sps:5d}  ETA {eta / 60:6.1f} min", flush=True)
-        if stop_signals and iteration < num_iterations:
-            envs.close()
-            sys.exit(f"error: stopped by {stop_signals[0]} at step {global_step}, its checkpoint written: continue "
-                     f"with --resume {run_dirs[0]}")
-
-    envs.close()
-    for writer in writers:
-        writer.close()
 
 
 if __name__ == "__main__":

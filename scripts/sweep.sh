@@ -25,10 +25,10 @@
 # --slurm-opts gives --time.
 set -uo pipefail
 
-# Agent name -> script and flags: the paper's five agents (Fig. 3), the exploration ablations (Fig. 4)
-# and direct mixing with beta in {1, 2, 4, 8, 16} (Fig. 5).
+# Agent name -> script and flags: the paper's five agents (Fig. 3), the exploration ablations (Fig. 4),
+# direct mixing with beta in {1, 2, 4, 8, 16} (Fig. 5), and our adaptive nu (not in the paper).
 AGENT_NAMES=(ppo ppo_rnd ppo_gasil ee_interval ee_first_exp ee_no_exp ee_random_exp
-             direct_b1 direct_b2 direct_b4 direct_b8 direct_b16)
+             direct_b1 direct_b2 direct_b4 direct_b8 direct_b16 ee_adaptive)
 declare -A AGENT=(
     [ppo]="ppo.py"
     [ppo_rnd]="ppo_rnd.py"
@@ -42,6 +42,7 @@ declare -A AGENT=(
     [direct_b4]="ee_ppo.py --schedule direct --beta 4"
     [direct_b8]="ee_ppo.py --schedule direct --beta 8"
     [direct_b16]="ee_ppo.py --schedule direct --beta 16"
+    [ee_adaptive]="ee_ppo.py --schedule adaptive"
 )
 
 REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
