@@ -16,6 +16,24 @@ mean over the episodes in its last 10% of steps) as mean ± std (ddof 1) over se
 and an interval where one means something: with 5 or more seeds a 95% stratified-bootstrap CI of the
 mean (rliable, 2,000 resamples, fixed random state); with 2 to 4 the range of the seeds, labelled so,
 as a bootstrap of so few values is no 95% interval; with 1 none.
+
+Across tasks (OUT.md's second table, OUT_aggregate.csv), with runs on two or more tasks: per agent, the
+IQM of its normalised scores over its tasks and seeds, and for each EE agent (`ee_*`) its probability of
+improvement over each baseline plotted with it (ppo, ppo_rnd, ppo_gasil), with a 95% stratified-bootstrap
+CI (rliable, 2,000 resamples, fixed random state) when each of its tasks has 5 or more seeds of each
+agent compared (else the interval is omitted, and said so, as per env). A seed's normalised score on a task is
+(final - random) / (reference - random): random is the uniformly random policy's return on the task
+(--random-returns: the table `scripts/random_policy.py --out` writes, which results/random_returns.json
+is for the MuJoCo tasks), reference the mean final return of the --reference agent (ppo) on the task in
+the data read, plotted or not. So 0 is random and 1 is our PPO: a scale that is the same in every
+figure, as no other agent moves it (a best-agent reference would rescale everyone when an agent is added,
+and pin the best near 1), taken from runs of the same length, reward setting and code, which published
+reference scores are not. The IQM drops the top and bottom quarter of scores, so a task where PPO only
+just beats random (a large scale) does not swamp it, and the probability of improvement compares seeds
+task by task, where no scale enters. A task without the reference's runs is left out, and said so; one
+where the reference does not beat random has no scale: an error. Where an agent's seed counts differ
+across its tasks, each task gives its lowest n seeds, n the smallest count, as the bootstrap needs as
+many runs on each task.
 """
 
 import argparse
@@ -43,6 +61,8 @@ FIGURES = {
     "4": ["ee_first_exp", "ee_no_exp", "ee_random_exp"],
     "5": ["ppo_gasil", "direct_b1", "direct_b2", "direct_b4", "direct_b8", "direct_b16"],
 }
+# What the EE agents (`ee_*`) are compared with across tasks, where plotted.
+BASELINES = ["ppo", "ppo_rnd", "ppo_gasil"]
 
 
 def load_runs(folders: list[Path]) -> dict[tuple[str, str], list[tuple[int, np.ndarray, np.ndarray, float]]]:
@@ -91,18 +111,122 @@ def final_return(steps: np.ndarray, returns: np.ndarray) -> float:
 MIN_SEEDS_FOR_CI = 5
 
 
+def bootstrap_ci(statistic, *scores: np.ndarray) -> tuple[float, float]:
+    """The 95% stratified-bootstrap CI (rliable, 2,000 resamples, fixed random state) of a statistic of a
+    (runs x tasks) score matrix, or of two of them, resampled independently (for a comparison)."""
+    from rliable import library as rly  # the plot extra's; only needed for intervals
+
+    _, ci = rly.get_interval_estimates({"scores": scores[0] if len(scores) == 1 else scores}, statistic, reps=2000,
+                                       random_state=np.random.RandomState(0))
+    return float(ci["scores"][0, 0]), float(ci["scores"][1, 0])
+
+
 def interval(finals: np.ndarray) -> tuple[float, float, str]:
     """(low, high, what it is) for a group's finals: a 95% stratified-bootstrap CI of the mean (rliable)
     from MIN_SEEDS_FOR_CI seeds on, the range of the seeds below that, nothing for one seed."""
     if len(finals) >= MIN_SEEDS_FOR_CI:
-        from rliable import library as rly  # the plot extra's; only needed here
-
-        _, ci = rly.get_interval_estimates({"agent": finals[:, None]}, lambda scores: np.array([scores.mean()]),
-                                           reps=2000, random_state=np.random.RandomState(0))
-        return float(ci["agent"][0, 0]), float(ci["agent"][1, 0]), f"95% CI (rliable bootstrap, {len(finals)} seeds)"
+        low, high = bootstrap_ci(lambda scores: np.array([scores.mean()]), finals[:, None])
+        return low, high, f"95% CI (rliable bootstrap, {len(finals)} seeds)"
     if len(finals) > 1:
         return float(finals.min()), float(finals.max()), f"range of the {len(finals)} seeds (too few for a CI)"
     return float("nan"), float("nan"), "none (1 seed)"
+
+
+def random_returns(path: Path, envs: list[str]) -> dict[str, float]:
+    """Each env's random-policy return, from the table `scripts/random_policy.py --out` writes; a missing one
+    ends the program with a one-line error naming the command that makes it."""
+    try:
+        table = json.loads(path.read_text())
+    except (OSError, ValueError) as error:
+        sys.exit(f"error: cannot read the random-policy returns {path} ({error}); make them with "
+                 f"python scripts/random_policy.py --env ENV --out {path}")
+    returns = {}
+    for env in envs:
+        try:
+            returns[env] = float(table[env]["return"])
+        except (KeyError, TypeError, ValueError):
+            sys.exit(f"error: no random-policy return for {env} in {path}; add it with "
+                     f"python scripts/random_policy.py --env {env} --out {path}")
+    return returns
+
+
+def score_matrix(scores: dict[str, dict[int, float]], envs: list[str]) -> np.ndarray:
+    """(seeds x envs) of env -> seed -> score: each env's lowest n seeds, n the smallest seed count, as the
+    bootstrap needs as many runs on each task."""
+    n = min(len(scores[env]) for env in envs)
+    return np.array([[scores[env][seed] for seed in sorted(scores[env])[:n]] for env in envs]).T
+
+
+def aggregate_row(metric: str, agent: str, baseline: str, envs: list[str], statistic,
+                  *scores: dict[str, dict[int, float]]) -> dict:
+    """A row of the across-task table: the statistic of the agents' normalised scores over the envs (one score
+    table, or the agent's and the baseline's), with its interval where every env has enough seeds."""
+    row = {"metric": metric, "agent": agent, "baseline": baseline, "tasks": " ".join(envs)}
+    if len(envs) < 2:
+        nan = float("nan")
+        return {**row, "seeds": "", "estimate": nan, "interval_low": nan, "interval_high": nan,
+                "interval": f"none: the aggregate needs two or more tasks, and it has {len(envs)}"}
+    matrices = [score_matrix(table, envs) for table in scores]
+    seeds = " vs ".join(str(len(matrix)) for matrix in matrices)
+    shape = f"{len(envs)} tasks × {seeds} seeds"
+    low = high = float("nan")
+    method = f"omitted: too few seeds for a CI ({shape}; it needs {MIN_SEEDS_FOR_CI} a task)"
+    if min(len(matrix) for matrix in matrices) >= MIN_SEEDS_FOR_CI:
+        low, high = bootstrap_ci(statistic, *matrices)
+        method = f"95% CI (rliable stratified bootstrap, {shape})"
+    return {**row, "seeds": seeds, "estimate": float(statistic(*matrices)[0]), "interval_low": low,
+            "interval_high": high, "interval": method}
+
+
+def across_tasks(runs: dict, agents: list[str], reference: str, random_path: Path) -> tuple[list[dict], list[str]]:
+    """The across-task rows (each agent's IQM of normalised scores; each EE agent's probability of improvement
+    over each baseline) and the markdown lines that show them, or the line that says why there are none."""
+    envs = sorted({env for env, agent in runs if agent in agents})
+    if len(envs) < 2:
+        return [], [f"Across tasks: none; the aggregate needs two or more tasks, and the data hold one ({envs[0]})."]
+    normalised = [env for env in envs if (env, reference) in runs]
+    if len(normalised) < 2:
+        return [], [f"Across tasks: none; the aggregate needs two or more tasks with runs of {reference} to "
+                    f"normalise by, and it has {len(normalised)} (choose another agent with --reference)."]
+    randoms = random_returns(random_path, normalised)
+    scores = defaultdict(lambda: defaultdict(dict))  # agent -> env -> seed -> normalised score
+    for env in normalised:
+        reference_mean = float(np.mean([final for *_, final in runs[(env, reference)]]))
+        if reference_mean <= randoms[env]:
+            sys.exit(f"error: on {env} {reference}'s mean final return ({reference_mean:.1f}) is not above the random "
+                     f"policy's ({randoms[env]:.1f}), so it gives no scale; choose another agent with --reference")
+        for agent in agents:
+            for seed, *_, final in runs.get((env, agent), []):
+                scores[agent][env][seed] = (final - randoms[env]) / (reference_mean - randoms[env])
+
+    from rliable import metrics  # the plot extra's; only needed here
+
+    rows = [aggregate_row("IQM of normalised score", agent, "", sorted(scores[agent]),
+                          lambda x: np.array([metrics.aggregate_iqm(x)]), scores[agent])
+            for agent in agents if scores[agent]]
+    rows += [aggregate_row(f"P(improvement over {baseline})", agent, baseline,
+                           sorted(scores[agent].keys() & scores[baseline].keys()),
+                           lambda x, y: np.array([metrics.probability_of_improvement(x, y)]),
+                           scores[agent], scores[baseline])
+             for agent in agents if agent.startswith("ee_") for baseline in BASELINES if scores[baseline]]
+    lines = [f"Across tasks: normalised score = (final return - random) / ({reference}'s mean final return - random) "
+             f"per task, where random is the uniformly random policy's return ({random_path}): 0 is random, 1 is "
+             f"{reference}'s mean."]
+    if left_out := [env for env in envs if env not in normalised]:
+        lines.append(f"Left out: {' '.join(left_out)} (no runs of {reference} to normalise by).")
+    lines += ["", "| metric | agent | tasks × seeds | estimate | interval |", "|---|---|---|---|---|"]
+    lines += [f"| {r['metric']} | {r['agent']} | {len(r['tasks'].split())} × {r['seeds'] or '-'} | "
+              + (f"{r['estimate']:.2f}" if r["seeds"] else "-") + " | "
+              + (f"[{r['interval_low']:.2f}, {r['interval_high']:.2f}] " if r["interval"].startswith("95%") else "")
+              + f"{r['interval']} |" for r in rows]
+    return rows, lines
+
+
+def write_csv(path: Path, rows: list[dict]) -> None:
+    with open(path, "w", newline="") as file:
+        writer = csv.DictWriter(file, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
 
 
 def main() -> None:
@@ -114,18 +238,23 @@ def main() -> None:
     choice.add_argument("--figure", choices=sorted(FIGURES), help="the agents of the paper's Fig. 3, 4 or 5")
     parser.add_argument("--points", type=int, default=50, help="step bins per curve")
     parser.add_argument("--title", default="", help="a line above the panels (e.g. the machine and run length)")
+    parser.add_argument("--reference", default="ppo", help="the agent whose mean final return is 1 across tasks")
+    parser.add_argument("--random-returns", type=Path, default=Path("results/random_returns.json"),
+                        help="each task's random-policy return, 0 across tasks (from scripts/random_policy.py --out)")
     args = parser.parse_args()
     if missing := [str(f) for f in args.folders if not f.is_dir()]:
         parser.error(f"no such folder: {' '.join(missing)}")
     if args.points < 2:
         parser.error(f"--points must be at least 2, got {args.points}")
 
-    runs = load_runs(args.folders)
-    agents = args.agents or FIGURES.get(args.figure) or sorted({agent for _, agent in runs})
-    runs = {key: value for key, value in runs.items() if key[1] in agents}
+    every_run = load_runs(args.folders)  # the reference agent's too, when it is not plotted
+    agents = args.agents or FIGURES.get(args.figure) or sorted({agent for _, agent in every_run})
+    runs = {key: value for key, value in every_run.items() if key[1] in agents}
     if not runs:
         sys.exit(f"error: no runs with {TAG} for agents {' '.join(agents)} under {' '.join(map(str, args.folders))}")
     envs = sorted({env for env, _ in runs})
+    # Before anything is written: bad input to the normalisation ends the program here.
+    aggregate, aggregate_lines = across_tasks(every_run, agents, args.reference, args.random_returns)
 
     figure, axes = plt.subplots(1, len(envs), figsize=(5 * len(envs), 4), squeeze=False)
     rows = []
@@ -157,18 +286,18 @@ def main() -> None:
     args.out.parent.mkdir(parents=True, exist_ok=True)
     figure.savefig(args.out.with_suffix(".png"), dpi=120)
 
-    with open(args.out.with_suffix(".csv"), "w", newline="") as file:
-        writer = csv.DictWriter(file, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
+    write_csv(args.out.with_suffix(".csv"), rows)
     lines = ["| env | agent | seeds | final return, mean ± std (ddof 1) | per seed | interval |", "|---|---|---|---|---|---|"]
     lines += [f"| {r['env']} | {r['agent']} | {r['seeds']} | {r['final_mean']:.1f}"
               + (f" ± {r['final_std']:.1f}" if r["seeds"] > 1 else "") + f" | {r['finals'].replace(' ', ', ')} | "
               + (f"[{r['interval_low']:.1f}, {r['interval_high']:.1f}] {r['interval']}" if r["seeds"] > 1 else r["interval"])
               + " |" for r in rows]
+    if aggregate:
+        write_csv(args.out.with_name(args.out.name + "_aggregate.csv"), aggregate)
+    lines += [""] + aggregate_lines
     args.out.with_suffix(".md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
-    print(f"wrote {args.out.with_suffix('.png')}, .csv and .md")
+    print(f"wrote {args.out.with_suffix('.png')}, .csv" + (", _aggregate.csv" if aggregate else "") + " and .md")
 
 
 if __name__ == "__main__":

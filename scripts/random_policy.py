@@ -1,12 +1,18 @@
 """The return of a uniformly random policy: the floor a learning agent must clearly beat.
 
     python scripts/random_policy.py --env Hopper-v5 --episodes 100
+    python scripts/random_policy.py --env Hopper-v5 --out results/random_returns.json   # and store it
 
 Prints the mean and std of the external (dense) episode return, which is also what the episodic task
-pays at each episode's end.
+pays at each episode's end. With --out it also stores them, with the command and the library versions
+that made them, under the env's name in a JSON table (other envs' entries are kept): the 0 of
+scripts/plot.py's normalised scores.
 """
 
 import argparse
+import json
+from importlib.metadata import version
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -17,6 +23,7 @@ def main() -> None:
     parser.add_argument("--env", default="Hopper-v5")
     parser.add_argument("--episodes", type=int, default=100)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out", type=Path, help="a JSON table to store the result in, under the env's name")
     args = parser.parse_args()
     if args.env not in gym.registry:
         parser.error(f"unknown --env {args.env!r}")
@@ -32,6 +39,16 @@ def main() -> None:
             returns.append(info["episode"]["r"])
             env.reset()
     print(f"{args.env}: random policy, {args.episodes} episodes: return {np.mean(returns):.1f} ± {np.std(returns):.1f}")
+    if args.out:
+        table = json.loads(args.out.read_text()) if args.out.exists() else {}
+        table[args.env] = {
+            "return": float(np.mean(returns)), "std": float(np.std(returns)), "episodes": args.episodes,
+            "command": f"python scripts/random_policy.py --env {args.env} --episodes {args.episodes} --seed {args.seed}"
+                       f" --out {args.out}",
+            "versions": {name: version(name) for name in ("gymnasium", "mujoco", "numpy")},
+        }
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps(dict(sorted(table.items())), indent=1) + "\n")
 
 
 if __name__ == "__main__":

@@ -166,6 +166,141 @@ def test_binned_curve_averages_each_bin_and_carries_over_empty_ones():
     np.testing.assert_array_equal(curve, [2.0, 2.0, 7.0])
 
 
+def write_record(folder, env, agent, seed, final):
+    """A compact record as scripts/records.py writes it: 100k steps in bins of 10k, ending at the final return."""
+    path = folder / env / agent / f"seed{seed}.json"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    flags = {"exp_name": agent, "seed": seed, "env": env, "episodic": True, "total_timesteps": 100_000,
+             "num_envs": 1, "num_steps": 2000}
+    path.write_text(json.dumps({
+        "agent": agent, "env": env, "seed": seed, "flags": flags, "bin_steps": 10_000,
+        "curves": {"episodic_return": [None] + [final / 2] * 4 + [final] * 5}, "final_return": final,
+        "final_episodes": 40, "steps": 100_000, "wall_time_s": 60.0, "sps": 1666,
+        "provenance": {"commit": "0" * 40, "dirty": False}, "run_dir": f"{env}__{agent}__{seed}__1700000000"},
+        indent=1) + "\n")
+
+
+# Per task: the random policy's return and PPO's mean final return (HalfCheetah's random return is negative).
+TASKS = {"Hopper-v5": (18.0, 1000.0), "Walker2d-v5": (2.0, 400.0), "HalfCheetah-v5": (-290.0, 1500.0)}
+SPREAD = [-0.2, -0.1, 0.0, 0.1, 0.2]  # each seed's offset in normalised score: symmetric, so IQM = mean
+
+
+def write_scores(folder, envs, agent, level, seeds=5, tasks=TASKS):
+    """An agent's records whose normalised scores (0 = random, 1 = PPO's mean) are level + SPREAD[seed]."""
+    for env in envs:
+        random_return, ppo_mean = tasks[env]
+        for seed, offset in enumerate(SPREAD[:seeds], start=1):
+            write_record(folder, env, agent, seed, random_return + (ppo_mean - random_return) * (level + offset))
+
+
+def write_random_returns(path, envs):
+    path.write_text(json.dumps({env: {"return": TASKS[env][0]} for env in envs}))
+
+
+def test_plot_across_tasks_normalises_by_ppo_and_gives_iqm_and_probability_of_improvement(tmp_path):
+    records, randoms = tmp_path / "results", tmp_path / "random_returns.json"
+    write_scores(records, TASKS, "ppo", 1.0)
+    write_scores(records, TASKS, "ee_first_exp", 3.0)
+    write_random_returns(randoms, TASKS)
+    out = tmp_path / "fig"
+    result = subprocess.run([sys.executable, str(REPO / "scripts" / "plot.py"), str(records), "--out", str(out),
+                             "--agents", "ppo", "ee_first_exp", "--random-returns", str(randoms)],
+                            capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    rows = {(r["metric"], r["agent"]): r for r in csv.DictReader(open(tmp_path / "fig_aggregate.csv"))}
+    assert sorted(rows) == [("IQM of normalised score", "ee_first_exp"), ("IQM of normalised score", "ppo"),
+                            ("P(improvement over ppo)", "ee_first_exp")]
+    ppo, ee = rows[("IQM of normalised score", "ppo")], rows[("IQM of normalised score", "ee_first_exp")]
+    assert float(ppo["estimate"]) == pytest.approx(1.0)
+    assert float(ee["estimate"]) == pytest.approx(3.0)  # only so if the random return is subtracted first
+    assert ee["interval"] == "95% CI (rliable stratified bootstrap, 3 tasks × 5 seeds)"
+    assert 2.8 <= float(ee["interval_low"]) < 3.0 < float(ee["interval_high"]) <= 3.2
+    improvement = rows[("P(improvement over ppo)", "ee_first_exp")]
+    assert improvement["baseline"] == "ppo" and float(improvement["estimate"]) > 0.9
+    assert improvement["interval"] == "95% CI (rliable stratified bootstrap, 3 tasks × 5 vs 5 seeds)"
+    table = out.with_suffix(".md").read_text()
+    assert "Across tasks: normalised score = (final return - random) / (ppo's mean final return - random)" in table
+    assert "| IQM of normalised score | ppo | 3 × 5 | 1.00 | [" in table
+    assert "| P(improvement over ppo) | ee_first_exp | 3 × 5 vs 5 | 1.00 | [1.00, 1.00] 95% CI" in table
+    assert "| IQM of normalised score | ee_first_exp | 3 × 5 | 3.00 |" in result.stdout
+
+
+def test_plot_across_tasks_needs_two_tasks_the_reference_and_five_seeds_for_an_interval(tmp_path):
+    randoms = tmp_path / "random_returns.json"
+    write_random_returns(randoms, TASKS)
+
+    def aggregate(folder, agents=("ppo", "ee_first_exp")):
+        return plot.across_tasks(plot.load_runs([folder]), list(agents), "ppo", randoms)
+
+    one_task = tmp_path / "one_task"
+    write_scores(one_task, ["Hopper-v5"], "ppo", 1.0)
+    write_scores(one_task, ["Hopper-v5"], "ee_first_exp", 3.0)
+    assert aggregate(one_task) == ([], ["Across tasks: none; the aggregate needs two or more tasks, and the data "
+                                        "hold one (Hopper-v5)."])
+    no_ppo = tmp_path / "no_ppo"
+    write_scores(no_ppo, TASKS, "ee_first_exp", 3.0)
+    rows, lines = aggregate(no_ppo, ["ee_first_exp"])
+    assert rows == [] and "needs two or more tasks with runs of ppo to normalise by, and it has 0" in lines[0]
+
+    three_seeds = tmp_path / "three_seeds"
+    write_scores(three_seeds, ["Hopper-v5", "Walker2d-v5"], "ppo", 1.0, seeds=3)
+    write_scores(three_seeds, ["Hopper-v5", "Walker2d-v5", "HalfCheetah-v5"], "ee_first_exp", 3.0, seeds=3)
+    write_scores(three_seeds, ["Hopper-v5"], "ppo_gasil", 2.0, seeds=3)
+    rows, lines = aggregate(three_seeds, ["ppo", "ppo_gasil", "ee_first_exp"])
+    ppo, gasil, ee, improvement, over_gasil = rows
+    for one_task in (gasil, over_gasil):
+        assert np.isnan(one_task["estimate"])
+        assert one_task["interval"] == "none: the aggregate needs two or more tasks, and it has 1"
+    # SPREAD[:3] averages -0.1: PPO's mean, the 1, is 0.9 on write_scores's scale, and EE's 2.9.
+    assert ppo["estimate"] == pytest.approx(1.0) and ee["estimate"] == pytest.approx(2.9 / 0.9)
+    assert ee["tasks"] == "Hopper-v5 Walker2d-v5"
+    assert np.isnan(ee["interval_low"]) and improvement["estimate"] == 1.0
+    assert ee["interval"] == "omitted: too few seeds for a CI (2 tasks × 3 seeds; it needs 5 a task)"
+    assert improvement["interval"] == "omitted: too few seeds for a CI (2 tasks × 3 vs 3 seeds; it needs 5 a task)"
+    assert "Left out: HalfCheetah-v5 (no runs of ppo to normalise by)." in lines
+    assert "| IQM of normalised score | ee_first_exp | 2 × 3 | 3.22 | omitted: too few seeds" in "\n".join(lines)
+
+
+@pytest.mark.parametrize("random_envs, ppo_level, message, remedy", [
+    (None, 1.0, "error: cannot read the random-policy returns", "python scripts/random_policy.py --env ENV --out"),
+    (["Hopper-v5"], 1.0, "error: no random-policy return for Walker2d-v5 in",
+     "python scripts/random_policy.py --env Walker2d-v5 --out"),
+    (["Hopper-v5", "Walker2d-v5"], -0.5, "error: on Hopper-v5 ppo's mean final return (-473.0) is not above",
+     "choose another agent with --reference"),
+])
+def test_plot_across_tasks_bad_input_is_a_one_line_error_before_anything_is_written(random_envs, ppo_level, message,
+                                                                                    remedy, tmp_path):
+    records, randoms = tmp_path / "results", tmp_path / "random_returns.json"
+    write_scores(records, ["Hopper-v5", "Walker2d-v5"], "ppo", ppo_level)
+    if random_envs:
+        write_random_returns(randoms, random_envs)
+    out = tmp_path / "fig"
+    result = subprocess.run([sys.executable, str(REPO / "scripts" / "plot.py"), str(records), "--out", str(out),
+                             "--random-returns", str(randoms)], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 1 and message in result.stderr and len(result.stderr.splitlines()) == 1
+    assert remedy in result.stderr
+    assert not out.with_suffix(".md").exists()
+
+
+def test_random_policy_stores_its_return_where_plot_normalises_by_it(tmp_path):
+    randoms = tmp_path / "random_returns.json"
+    randoms.write_text(json.dumps({"Hopper-v5": {"return": TASKS["Hopper-v5"][0]}}))  # an earlier entry, kept
+    made = subprocess.run([sys.executable, str(REPO / "scripts" / "random_policy.py"), "--env", "InvertedPendulum-v5",
+                           "--episodes", "5", "--out", str(randoms)], capture_output=True, text=True, timeout=120)
+    assert made.returncode == 0, made.stderr
+    table = json.loads(randoms.read_text())
+    pendulum = table["InvertedPendulum-v5"]
+    assert sorted(table) == ["Hopper-v5", "InvertedPendulum-v5"] and pendulum["episodes"] == 5
+    assert f"return {pendulum['return']:.1f} ± {pendulum['std']:.1f}" in made.stdout
+    assert pendulum["command"].startswith("python scripts/random_policy.py --env InvertedPendulum-v5 --episodes 5")
+    tasks = {**TASKS, "InvertedPendulum-v5": (pendulum["return"], 500.0)}
+    records = tmp_path / "results"
+    for agent, level in (("ppo", 1.0), ("ee_first_exp", 3.0)):
+        write_scores(records, ["Hopper-v5", "InvertedPendulum-v5"], agent, level, tasks=tasks)
+    rows, _ = plot.across_tasks(plot.load_runs([records]), ["ppo", "ee_first_exp"], "ppo", randoms)
+    assert rows[1]["agent"] == "ee_first_exp" and rows[1]["estimate"] == pytest.approx(3.0)
+
+
 def test_figure_presets_pick_the_papers_agents_and_the_sweep_knows_them_all(tmp_path):
     runs = tmp_path / "runs"
     steps = np.arange(100, 1001, 100)
