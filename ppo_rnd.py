@@ -92,6 +92,12 @@ class Args:
     --num-seeds, any one seed's directory resumes all the seeds of its process)"""
     num_seeds: int = 1
     """train seeds seed, seed+1, ..., seed+num_seeds-1 side by side in this process, each in its own run directory"""
+    capture_video: bool = False
+    """record videos of each seed's first env (CleanRL's schedule: episodes 0, 1, 8, 27, ..., 1000, then every
+    1000th) into its run directory's videos/ (needs moviepy and offscreen OpenGL, e.g. MUJOCO_GL=egl)"""
+    eval_episodes: int = 10
+    """after training, this many deterministic episodes per seed (mean action, frozen observation
+    statistics), logged as eval/episodic_return; 0 skips them"""
 
     # Algorithm specific arguments
     env: str = "Hopper-v5"
@@ -146,9 +152,12 @@ class Args:
 
 
 # ======== Environments ============================================================================
-def make_env(env_id: str, episodic: bool):
+def make_env(env_id: str, episodic: bool, video_dir: str | None = None):
     def thunk():
-        env = gym.make(env_id)
+        if video_dir:  # --capture-video: CleanRL's RecordVideo, on its default (capped cubic) episode schedule
+            env = gym.wrappers.RecordVideo(gym.make(env_id, render_mode="rgb_array"), video_dir, disable_logger=True)
+        else:
+            env = gym.make(env_id)
         # Below the episodic wrapper, so the logged episode return is the true external (dense) sum.
         env = gym.wrappers.RecordEpisodeStatistics(env)
         if episodic:
@@ -158,14 +167,15 @@ def make_env(env_id: str, episodic: bool):
     return thunk
 
 
-def make_envs(env_id: str, episodic: bool, num_envs: int) -> gym.vector.SyncVectorEnv:
-    """All the seeds' envs in one vector env: env j of seed k is env k * (envs per seed) + j.
+def make_envs(env_id: str, episodic: bool, num_envs: int, video_dirs: dict[int, str]) -> gym.vector.SyncVectorEnv:
+    """All the seeds' envs in one vector env: env j of seed k is env k * (envs per seed) + j; env i
+    records videos into video_dirs[i], where given.
 
     SAME_STEP autoreset: the step that ends an episode already returns the next episode's first
     observation (the last one is in infos["final_obs"]), so no dummy cross-episode transition exists.
     """
     try:
-        envs = gym.vector.SyncVectorEnv([make_env(env_id, episodic) for _ in range(num_envs)],
+        envs = gym.vector.SyncVectorEnv([make_env(env_id, episodic, video_dirs.get(i)) for i in range(num_envs)],
                                         autoreset_mode=gym.vector.AutoresetMode.SAME_STEP, copy=False)
     except gym.error.Error as error:  # e.g. a registered task whose dependencies are not installed
         sys.exit(f"error: --env {env_id} cannot be made: {str(error).splitlines()[0]}")
@@ -353,15 +363,19 @@ def clip_grad_norms(grad: torch.Tensor, max_norm: float) -> None:
     grad.mul_((max_norm / (norms + 1e-6)).clamp(max=1.0))
 
 
+def actor_mean(actor: list[np.ndarray], obs: np.ndarray) -> np.ndarray:
+    """The actors' mean action, with their numpy copy (the rollout's hot path); obs is (S, envs, obs_dim)."""
+    w1, b1, w2, b2, w3, b3, _ = actor
+    return np.tanh(np.tanh(obs @ w1 + b1) @ w2 + b2) @ w3 + b3
+
+
 def sample_action(actor: list[np.ndarray], obs: np.ndarray, rngs: list[np.random.Generator]) -> np.ndarray:
-    """Draw a ~ N(mean(obs), std) with the numpy copy of the actors (the rollout's hot path): obs is
-    (S, envs, obs_dim), and seed k's noise comes from rngs[k]."""
-    w1, b1, w2, b2, w3, b3, logstd = actor
-    mean = np.tanh(np.tanh(obs @ w1 + b1) @ w2 + b2) @ w3 + b3
+    """Draw a ~ N(mean(obs), std); seed k's noise comes from rngs[k]."""
+    mean = actor_mean(actor, obs)
     noise = np.empty(mean.shape, dtype=np.float32)
     for seed_noise, rng in zip(noise, rngs):
         rng.standard_normal(dtype=np.float32, out=seed_noise)
-    return mean + np.exp(logstd) * noise
+    return mean + np.exp(actor[-1]) * noise
 
 
 def seed_major(rollout: np.ndarray) -> np.ndarray:
@@ -460,7 +474,7 @@ def train_predictor(predictor: nn.Module, target: nn.Module, optimizer: torch.op
 
 # ======== The loop ================================================================================
 def main() -> None:
-    args, seeds, run_dirs, checkpoints = start_run("ppo_rnd")
+    args, seeds, run_dirs, checkpoints, wandb_id = start_run("ppo_rnd")
     num_seeds, num_envs = args.num_seeds, args.num_envs
     batch_size = num_envs * args.num_steps  # per seed
     minibatch_size = batch_size // args.num_minibatches
@@ -473,7 +487,9 @@ def main() -> None:
     rngs = [np.random.default_rng(seed) for seed in seeds]  # each seed's action noise
     generators = [torch.Generator().manual_seed(seed) for seed in seeds]  # each seed's weights, then minibatches
 
-    envs = make_envs(args.env, args.episodic, num_seeds * num_envs)  # env j of seed k is env k * num_envs + j
+    # One vector env for all the seeds: env j of seed k is env k * num_envs + j; each seed's first films.
+    video_dirs = {k * num_envs: os.path.join(run_dir, "videos") for k, run_dir in enumerate(run_dirs)}
+    envs = make_envs(args.env, args.episodic, num_seeds * num_envs, video_dirs if args.capture_video else {})
     obs_dim = envs.single_observation_space.shape[0]
     act_dim = envs.single_action_space.shape[0]
     act_low, act_high = envs.single_action_space.low, envs.single_action_space.high
@@ -677,7 +693,7 @@ def main() -> None:
             writer.flush()  # an interrupted run keeps every finished iteration's curve
         if iteration % args.save_every == 0 or iteration == num_iterations or stop_signals:
             save_checkpoints(run_dirs, [{
-                **run_state("ppo_rnd", vars(args), run_dirs, run_provenance, seeds[k], iteration, global_step),
+                **run_state("ppo_rnd", vars(args), run_dirs, run_provenance, wandb_id, seeds[k], iteration, global_step),
                 **ppo_state(k, agent, optimizer, seed_params, obs_rms, reward_scaler.return_rms, generators[k], rngs[k]),
                 **rnd_state(k, rnd_predictor, rnd_target, rnd_optimizer, rnd_params, rnd_obs_rms),
                 "bonus_rms": exploration_scaler.return_rms.state_dict(k)}
@@ -689,6 +705,15 @@ def main() -> None:
             stop_if_signalled(stop_signals, envs, global_step, run_dirs)
 
     envs.close()
+
+    # CleanRL's evaluation after training: deterministic episodes of each seed's final policy
+    if args.eval_episodes:
+        for seed, writer, returns in zip(seeds, writers, evaluate(agent, normalize, args.env, args.episodic,
+                                                                   args.eval_episodes)):
+            for idx, episodic_return in enumerate(returns):
+                writer.add_scalar("eval/episodic_return", episodic_return, idx)
+            print(f"eval: seed {seed}: return {np.mean(returns):.1f} ± {np.std(returns):.1f} over {len(returns)} "
+                  "episodes (mean action, frozen observation statistics)", flush=True)
     for writer in writers:
         writer.close()
 
@@ -706,7 +731,7 @@ def check_args(args: Args) -> None:
                  "rnd_lr", "rnd_output_dim", "rnd_num_minibatches"):
         if not getattr(args, flag) > 0:
             sys.exit(f"error: --{flag.replace('_', '-')} must be > 0, got {getattr(args, flag)}")
-    for flag in ("ent_coef", "vf_coef", "rnd_coef"):
+    for flag in ("ent_coef", "vf_coef", "eval_episodes", "rnd_coef"):
         if not getattr(args, flag) >= 0:
             sys.exit(f"error: --{flag.replace('_', '-')} must be >= 0, got {getattr(args, flag)}")
     if args.seed < 0:
@@ -750,9 +775,10 @@ def check_spaces(envs: gym.vector.VectorEnv, env_id: str) -> None:
                  "observations are supported")
 
 
-def start_run(script: str) -> tuple[Args, list[int], list[str], list[dict] | None]:
-    """The run's flags (a resumed run's own), its seeds, one run directory per seed, and the seeds'
-    checkpoints when it resumes (None for a new run); W&B is started here with --track."""
+def start_run(script: str) -> tuple[Args, list[int], list[str], list[dict] | None, str | None]:
+    """The run's flags (a resumed run's own), its seeds, one run directory per seed, the seeds'
+    checkpoints when it resumes (None for a new run), and its W&B run id (None if it never had one). With
+    --track W&B starts here; a resumed run continues its own W&B run, whose id its checkpoint keeps."""
     args, unknown = tyro.cli(Args, return_unknown_args=True)
     if unknown:
         sys.exit(f"error: unrecognized arguments: {' '.join(unknown)} (see --help)")
@@ -771,14 +797,34 @@ def start_run(script: str) -> tuple[Args, list[int], list[str], list[dict] | Non
                 duplicate += 1
                 run_dir = os.path.join(args.runs_dir, f"{run_name}_{duplicate}")
             run_dirs.append(run_dir)
+    wandb_id = checkpoints[0].get("wandb_id") if checkpoints else None
     if args.track:
         try:
             import wandb
         except ImportError:
             sys.exit("error: --track needs wandb: pip install wandb")
+        wandb_id = wandb_id or wandb.util.generate_id()
         wandb.init(project=args.wandb_project_name, entity=args.wandb_entity, sync_tensorboard=True,
-                   config=vars(args), name=run_names[0], save_code=True)
-    return args, seeds, run_dirs, checkpoints
+                   config=vars(args), name=os.path.basename(run_dirs[0]), save_code=True, id=wandb_id, resume="allow")
+    if args.capture_video:
+        check_video(args.env)
+    return args, seeds, run_dirs, checkpoints, wandb_id
+
+
+def check_video(env_id: str) -> None:
+    """--capture-video needs moviepy and an offscreen OpenGL context: say so before training, not at the first video."""
+    try:
+        import moviepy  # noqa: F401  (RecordVideo writes MP4 through it)
+    except ImportError:
+        sys.exit('error: --capture-video needs moviepy: pip install -e ".[video]"')
+    try:
+        env = gym.make(env_id, render_mode="rgb_array")
+        env.reset(seed=0)
+        env.render()
+        env.close()
+    except Exception as error:  # no OpenGL context: mujoco raises several kinds
+        sys.exit(f"error: --capture-video needs offscreen rendering, which fails here (MUJOCO_GL="
+                 f"{os.environ.get('MUJOCO_GL', 'unset')}: {type(error).__name__}); try MUJOCO_GL=egl or osmesa")
 
 
 def open_writers(run_dirs: list[str], flags: dict, seeds: list[int], global_step: int,
@@ -856,11 +902,37 @@ def stop_if_signalled(stop_signals: list[str], envs: gym.vector.VectorEnv, globa
                  f"with --resume {run_dirs[0]}")
 
 
-def run_state(script: str, flags: dict, run_dirs: list[str], run_provenance: dict, seed: int, iteration: int,
-              global_step: int) -> dict:
-    """What every checkpoint holds about its run: whose it is, its flags, its sibling seeds, where it is."""
+def evaluate(agent: Agent, normalize, env_id: str, episodic: bool, episodes: int) -> list[list[float]]:
+    """Each seed's returns over `episodes` episodes on fresh envs, acting with the clipped mean action and
+    the observation statistics as training left them (normalize does not update them). Episode i starts
+    from seed 10,000 + i, as scripts/evaluate.py's do, so its numbers are these for one seed's checkpoint."""
+    actor = agent.numpy_actor()
+    seed_returns = []
+    for k in range(len(actor[0])):
+        seed_actor = [array[k:k + 1] for array in actor]
+        env = make_env(env_id, episodic)()
+        returns = []
+        for episode in range(episodes):
+            obs, _ = env.reset(seed=10_000 + episode)
+            total, done = 0.0, False
+            while not done:
+                mean = actor_mean(seed_actor, normalize(obs[None, None], rows=slice(k, k + 1)))[0, 0]
+                obs, reward, terminated, truncated, _ = env.step(np.clip(mean, env.action_space.low, env.action_space.high))
+                total += float(reward)
+                done = terminated or truncated
+            returns.append(total)
+        env.close()
+        seed_returns.append(returns)
+    return seed_returns
+
+
+def run_state(script: str, flags: dict, run_dirs: list[str], run_provenance: dict, wandb_id: str | None, seed: int,
+              iteration: int, global_step: int) -> dict:
+    """What every checkpoint holds about its run: whose it is, its flags, its sibling seeds, its W&B run
+    (if it has one), where it is."""
     return {"script": script, "args": flags, "run_names": [os.path.basename(d) for d in run_dirs],
-            "provenance": run_provenance, "seed": seed, "iteration": iteration, "global_step": global_step}
+            "provenance": run_provenance, **({"wandb_id": wandb_id} if wandb_id else {}), "seed": seed,
+            "iteration": iteration, "global_step": global_step}
 
 
 def seed_rows(state: dict, seed_index: int) -> dict:
@@ -999,7 +1071,7 @@ def given_flags(argv: list[str]) -> set[str]:
 
 
 RESUME_MAY_CHANGE = ("resume", "runs_dir", "torch_threads", "save_every", "track", "wandb_project_name",
-                     "wandb_entity")  # flags that do not change what the run computes
+                     "wandb_entity", "capture_video", "eval_episodes")  # flags that do not change what the run computes
 
 
 def resumed_args(given: Args, checkpoint: dict, written: set[str]) -> Args:

@@ -97,16 +97,17 @@ def test_random_mode_takes_random_actions_and_updates_the_policy_only_on_its_own
     executed = []
     make_env = ee_ppo.make_env
 
-    def recording_make_env(env_id, episodic):
+    def recording_make_env(env_id, episodic, video_dir=None):
         def thunk():
-            env = make_env(env_id, episodic)()
+            env = make_env(env_id, episodic, video_dir)()
             return gym.wrappers.TransformAction(env, lambda a: executed.append(np.array(a)) or a, env.action_space)
         return thunk
 
     monkeypatch.setattr(ee_ppo, "make_env", recording_make_env)
-    flags = SHORT + ["--schedule", "first_exp", "--explore-steps", "1024", "--explore-mode", "random"]
+    flags = SHORT + ["--schedule", "first_exp", "--explore-steps", "1024", "--explore-mode", "random", "--eval-episodes", "0"]
     scalars = read_scalars(run_main("ee_ppo", flags, tmp_path, monkeypatch))
     actions = np.array(executed)
+    assert len(actions) == 2048  # the training steps, and nothing else
     random_part, policy_part = actions[:1024], actions[1024:]
     # Uniform on [-1, 1]: variance 1/3 and never exactly at a bound; the initial policy's N(0, 1) actions,
     # clipped to [-1, 1], sit on a bound about a third of the time.
