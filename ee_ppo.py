@@ -926,7 +926,8 @@ def main() -> None:
         if adaptive:  # the next rollout's nu, from what this one brought (see AdaptiveNu)
             ended = [episode_return_buf[:, k][dones_buf[:, k]].tolist() for k in range(num_seeds)]
             for k in adaptive.update(global_step, [buffer.returns for buffer in buffers], ended):
-                print(f"step {global_step}: seed {seeds[k]}: its signal has not risen for {args.stall_window} steps: "
+                stalled = "the buffer's best return" if adaptive.nu[k] == 0.0 else "the policy's recent return"
+                print(f"step {global_step}: seed {seeds[k]}: {stalled} has not risen for {args.stall_window} steps: "
                       f"{stage_message(adaptive.nu[k], args.explore_mode)}", flush=True)
 
         # The reward: Eq. (7) (or Sec. 5.4's direct mix) of r_ext, r_exp and r_im, each divided by the running

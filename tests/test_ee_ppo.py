@@ -201,8 +201,11 @@ def test_adaptive_end_to_end_logs_nu_and_its_signal(mode, tmp_path, monkeypatch,
     nus = [value for _, value in scalars["charts/nu"]]
     # It starts exploring; the first reading (step 512) is a rise, so the earliest switch is at step 1536.
     assert set(nus) <= {0.0, 1.0} and nus[:3] == [1.0, 1.0, 1.0]
+    if mode == "rnd":  # seed 1's buffer best stalls from step 512: self-imitation from the 4th rollout
+        assert nus == [1.0, 1.0, 1.0, 0.0]
     out = capsys.readouterr().out
     assert "step 0: seed 1: exploration stage (nu = 1)" in out
     for before, after in zip(nus, nus[1:]):
         if before != after:  # every switch is said, with its reason
-            assert "its signal has not risen for 1024 steps" in out
+            stalled = "the buffer's best return" if after == 0.0 else "the policy's recent return"
+            assert f"{stalled} has not risen for 1024 steps" in out
