@@ -17,6 +17,15 @@ and an interval where one means something: with 5 or more seeds a 95% stratified
 mean (rliable, 2,000 resamples, fixed random state); with 2 to 4 the range of the seeds, labelled so,
 as a bootstrap of so few values is no 95% interval; with 1 none.
 
+Stage switches of the EE agents (the paper's Fig. 3 marks them): a run's switches are where its nu curve
+(`charts/nu`, each rollout's fraction of exploration-stage transitions; a record's `curves.nu`, its bins
+read at their ends) crosses 0.5 between consecutive logged points, at the first point on the new side:
+explore -> imitate (↓) from >= 0.5 to < 0.5, imitate -> explore (↑) the other way. On the agent's panel,
+in its colour: where all its seeds switch at the same steps (the interval and first_exp schedules), a thin
+dashed vertical line at each switch; where they differ (adaptive), a tick near the panel's bottom edge for
+each switch of each seed. The marks do not say the direction; OUT.md does, below the per-task table: a
+line per env and agent that switches, its steps to 10k, once for all seeds where they are the same.
+
 Across tasks (OUT.md's second table, OUT_aggregate.csv), with runs on two or more tasks: per agent, the
 IQM of its normalised scores over its tasks and seeds, and for each EE agent (`ee_*`) its probability of
 improvement over each baseline plotted with it (ppo, ppo_rnd, ppo_gasil), with a 95% stratified-bootstrap
@@ -55,6 +64,7 @@ from matplotlib.ticker import EngFormatter  # noqa: E402
 
 RUN_NAME = re.compile(r"^(?P<env>.+?)__(?P<agent>.+)__(?P<seed>\d+)__\d+(?:_\d+)?$")
 TAG = "charts/episodic_return"
+NU = "charts/nu"  # the EE agents' fraction of exploration per rollout: 1 exploring, 0 self-imitation
 # The agents of the paper's figures, by the names scripts/sweep.sh gives them.
 FIGURES = {
     "3": ["ppo", "ppo_rnd", "ppo_gasil", "ee_interval", "ee_first_exp"],
@@ -65,18 +75,45 @@ FIGURES = {
 BASELINES = ["ppo", "ppo_rnd", "ppo_gasil"]
 
 
-def load_runs(folders: list[Path]) -> dict[tuple[str, str], list[tuple[int, np.ndarray, np.ndarray, float]]]:
-    """(env, agent) -> [(seed, steps, returns, final return)] for every run directory with events, and every
-    compact record, under the folders."""
+Switches = list[tuple[int, str]]  # a run's stage switches: (step, "↓" explore -> imitate or "↑" imitate -> explore)
+
+
+def record_curve(record: dict, name: str) -> tuple[np.ndarray, np.ndarray]:
+    """A record's curve as (steps, values): its bins read at their ends, empty bins left out (none if it has
+    no such curve)."""
+    curve = record["curves"].get(name, [])
+    ends = record["bin_steps"] * np.arange(1, len(curve) + 1)
+    kept = [i for i, value in enumerate(curve) if value is not None]
+    return ends[kept], np.array(curve, dtype=float)[kept]
+
+
+def scalar_curve(events: EventAccumulator, tag: str) -> tuple[np.ndarray, np.ndarray]:
+    """A run's logged scalar as (steps, values) (none if the run does not log it)."""
+    scalars = events.Scalars(tag) if tag in events.Tags()["scalars"] else []
+    return np.array([s.step for s in scalars], dtype=int), np.array([s.value for s in scalars], dtype=float)
+
+
+def stage_switches(steps: np.ndarray, nu: np.ndarray) -> Switches:
+    """Where nu crosses 0.5 between consecutive logged points, at the first point on the new side. A rollout
+    that straddles a switch logs a value in between, so 0.5 splits "mostly exploring" from "mostly imitating"."""
+    exploring = np.asarray(nu) >= 0.5
+    firsts = np.flatnonzero(exploring[1:] != exploring[:-1]) + 1  # each first point on the new side
+    return [(int(steps[i]), "↑" if exploring[i] else "↓") for i in firsts]
+
+
+Run = tuple[int, np.ndarray, np.ndarray, Switches, float]  # seed, steps, returns, stage switches, final return
+
+
+def load_runs(folders: list[Path]) -> dict[tuple[str, str], list[Run]]:
+    """(env, agent) -> its runs, one for every run directory with events and every compact record under the
+    folders (a run without a nu curve has no stage switches)."""
     runs = defaultdict(list)
     for folder in folders:
         for path in sorted(folder.rglob("*.json")):
             record = json.loads(path.read_text())
-            curve = record["curves"]["episodic_return"]
-            ends = record["bin_steps"] * np.arange(1, len(curve) + 1)
-            kept = [i for i, value in enumerate(curve) if value is not None]
-            runs[(record["env"], record["agent"])].append(
-                (record["seed"], ends[kept], np.array(curve, dtype=float)[kept], record["final_return"]))
+            runs[(record["env"], record["agent"])].append((record["seed"], *record_curve(record, "episodic_return"),
+                                                           stage_switches(*record_curve(record, "nu")),
+                                                           record["final_return"]))
         for run_dir in sorted({path.parent for path in folder.rglob("events.out.tfevents.*")}):
             match = RUN_NAME.match(run_dir.name)
             if not match:
@@ -85,12 +122,36 @@ def load_runs(folders: list[Path]) -> dict[tuple[str, str], list[tuple[int, np.n
             events.Reload()
             if TAG not in events.Tags()["scalars"]:
                 continue
-            scalars = events.Scalars(TAG)
-            steps = np.array([s.step for s in scalars])
-            returns = np.array([s.value for s in scalars])
+            steps, returns = scalar_curve(events, TAG)
             runs[(match["env"], match["agent"])].append((int(match["seed"]), steps, returns,
+                                                         stage_switches(*scalar_curve(events, NU)),
                                                          final_return(steps, returns)))
     return runs
+
+
+def steps_text(step: int) -> str:
+    """A step count to 10k, as 250k or 1.25M: short enough for a line of many switches."""
+    rounded = round(step, -4)
+    return f"{rounded / 1e6:g}M" if rounded >= 1_000_000 else f"{rounded // 1000}k"
+
+
+def mark_switches(ax, by_seed: dict[int, Switches], colour: str) -> str:
+    """Draws one env and agent's stage switches (seed -> switches) on its panel in the agent's colour, and returns
+    them as OUT.md says them. Where every seed switches at the same steps: a thin dashed line a switch, and the
+    steps said once; else a tick a seed's switch near the panel's bottom edge (x in data, y in axes coordinates,
+    so it stays there as the panel rescales), and the steps said per seed."""
+    if len({tuple(switches) for switches in by_seed.values()}) == 1:
+        (seed, switches), *others = by_seed.items()
+        for step, _ in switches:
+            ax.axvline(step, color=colour, linestyle="--", linewidth=0.8, alpha=0.7)
+        said = {f"all {len(by_seed)} seeds" if others else f"seed {seed}": switches}
+    else:
+        for switches in by_seed.values():
+            ax.plot([step for step, _ in switches], [0.03] * len(switches), marker="|", linestyle="none",
+                    color=colour, markersize=10, transform=ax.get_xaxis_transform())
+        said = {f"seed {seed}": switches for seed, switches in by_seed.items()}
+    return "; ".join(f"{who}: " + (" ".join(direction + steps_text(step) for step, direction in switches) or "none")
+                     for who, switches in said.items())
 
 
 def binned_curve(steps: np.ndarray, returns: np.ndarray, edges: np.ndarray) -> np.ndarray:
@@ -257,18 +318,21 @@ def main() -> None:
     aggregate, aggregate_lines = across_tasks(every_run, agents, args.reference, args.random_returns)
 
     figure, axes = plt.subplots(1, len(envs), figsize=(5 * len(envs), 4), squeeze=False)
-    rows = []
+    rows, switch_lines = [], []
     for ax, env in zip(axes[0], envs):
         for agent in agents:
             if (env, agent) not in runs:
                 continue
             group = sorted(runs[(env, agent)], key=lambda run: run[0])
-            edges = np.linspace(0, min(steps.max() for _, steps, _, _ in group), args.points + 1)
-            curves = np.array([binned_curve(steps, returns, edges) for _, steps, returns, _ in group])
+            edges = np.linspace(0, min(steps.max() for _, steps, *_ in group), args.points + 1)
+            curves = np.array([binned_curve(steps, returns, edges) for _, steps, returns, *_ in group])
             centres = (edges[:-1] + edges[1:]) / 2
             mean, std = np.nanmean(curves, 0), np.nanstd(curves, 0)
-            ax.plot(centres, mean, label=agent)
+            (line,) = ax.plot(centres, mean, label=agent)
             ax.fill_between(centres, mean - std, mean + std, alpha=0.2)
+            by_seed = {seed: switches for seed, *_, switches, _ in group}
+            if any(by_seed.values()):  # an EE agent's: its stages' switches, in its colour
+                switch_lines.append(f"- {env} {agent}: " + mark_switches(ax, by_seed, line.get_color()))
             finals = np.array([final for *_, final in group])
             low, high, method = interval(finals)
             rows.append({"env": env, "agent": agent, "seeds": len(group), "final_mean": finals.mean(),
@@ -292,10 +356,13 @@ def main() -> None:
               + (f" ± {r['final_std']:.1f}" if r["seeds"] > 1 else "") + f" | {r['finals'].replace(' ', ', ')} | "
               + (f"[{r['interval_low']:.1f}, {r['interval_high']:.1f}] {r['interval']}" if r["seeds"] > 1 else r["interval"])
               + " |" for r in rows]
+    if switch_lines:
+        heading = "Stage switches (explore -> imitate ↓, imitate -> explore ↑; where nu crosses 0.5, to 10k steps):"
+        lines += ["", heading, *switch_lines]
     if aggregate:
         write_csv(args.out.with_name(args.out.name + "_aggregate.csv"), aggregate)
     lines += [""] + aggregate_lines
-    args.out.with_suffix(".md").write_text("\n".join(lines) + "\n")
+    args.out.with_suffix(".md").write_text("\n".join(lines) + "\n", encoding="utf-8")  # the switches' arrows
     print("\n".join(lines))
     print(f"wrote {args.out.with_suffix('.png')}, .csv" + (", _aggregate.csv" if aggregate else "") + " and .md")
 

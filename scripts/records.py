@@ -12,6 +12,9 @@ A run directory (named `{env}__{agent}__{seed}__{time}` by the agent scripts; th
   `charts/buffer_return_max` averaged per bin in the same way;
 - final_return: the mean return of the episodes that end in the run's last 10% of steps (as
   scripts/plot.py computes it), with the count of those episodes;
+- eval_return and eval_episodes, where the run logs `eval/episodic_return` (the agent scripts' deterministic
+  evaluation after training): the mean return of those episodes and their count (a run without, e.g. one
+  made before the scripts evaluated, has neither key);
 - steps, wall_time_s (first to last event: for a resumed run, the time it was stopped included) and
   sps (the run's last `charts/SPS`; for a resumed run, since its resume);
 - provenance: the run's first provenance entry (commit, dirty tree, library versions, CPU), and the
@@ -78,10 +81,14 @@ def record(run_dir: Path, bin_size: int) -> dict | None:
             if name == "episodic_return":
                 last = steps >= 0.9 * steps.max()
                 final, episodes = float(values[last].mean()), int(last.sum())
+    evaluation = {}
+    if "eval/episodic_return" in scalars:
+        returns = [e.value for e in events.Scalars("eval/episodic_return")]
+        evaluation = {"eval_return": float(np.mean(returns)), "eval_episodes": len(returns)}
     provenance = table_rows(text["provenance/text_summary"][0]) if "provenance/text_summary" in text else {}
     walls = [e.wall_time for tag in scalars for e in events.Scalars(tag)]
     return {"agent": match["agent"], "env": match["env"], "seed": int(match["seed"]), "flags": flags,
-            "bin_steps": bin_size, "curves": curves, "final_return": final, "final_episodes": episodes,
+            "bin_steps": bin_size, "curves": curves, "final_return": final, "final_episodes": episodes, **evaluation,
             "steps": last_step, "wall_time_s": round(max(walls) - min(walls), 1), "sps": int(sps[-1].value),
             "provenance": {key: value(v) if key == "dirty" else v for key, v in provenance.items()},
             "run_dir": run_dir.name}

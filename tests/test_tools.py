@@ -106,10 +106,16 @@ def test_sweep_bad_input_is_a_one_line_error(args, message, tmp_path):
     assert result.returncode == 2 and message in result.stderr and len(result.stderr.splitlines()) == 1
 
 
-def write_run(folder, env, agent, seed, steps, returns):
+def write_run(folder, env, agent, seed, steps, returns, scalars=None, flags=None):
+    """A run directory as the agent scripts name and log it: the returns at the steps, and any more scalars (tag ->
+    (steps, values)); with flags (its TEXT tab's), a finished run: charts/SPS at its last step, as records.py asks."""
     writer = SummaryWriter(str(folder / f"{env}__{agent}__{seed}__1700000000"))
-    for step, value in zip(steps, returns):
-        writer.add_scalar("charts/episodic_return", value, step)
+    for tag, (tag_steps, values) in {"charts/episodic_return": (steps, returns), **(scalars or {})}.items():
+        for step, value in zip(tag_steps, values):
+            writer.add_scalar(tag, value, step)
+    if flags:
+        writer.add_text("hyperparameters", "|param|value|\n|-|-|\n" + "\n".join(f"|{k}|{v}|" for k, v in flags.items()))
+        writer.add_scalar("charts/SPS", 1000, flags["total_timesteps"])
     writer.close()
 
 
@@ -166,15 +172,17 @@ def test_binned_curve_averages_each_bin_and_carries_over_empty_ones():
     np.testing.assert_array_equal(curve, [2.0, 2.0, 7.0])
 
 
-def write_record(folder, env, agent, seed, final):
-    """A compact record as scripts/records.py writes it: 100k steps in bins of 10k, ending at the final return."""
+def write_record(folder, env, agent, seed, final, nu=None):
+    """A compact record as scripts/records.py writes it: 100k steps in bins of 10k, ending at the final return;
+    with nu (10 bins), an EE agent's."""
     path = folder / env / agent / f"seed{seed}.json"
     path.parent.mkdir(parents=True, exist_ok=True)
     flags = {"exp_name": agent, "seed": seed, "env": env, "episodic": True, "total_timesteps": 100_000,
              "num_envs": 1, "num_steps": 2000}
     path.write_text(json.dumps({
         "agent": agent, "env": env, "seed": seed, "flags": flags, "bin_steps": 10_000,
-        "curves": {"episodic_return": [None] + [final / 2] * 4 + [final] * 5}, "final_return": final,
+        "curves": {"episodic_return": [None] + [final / 2] * 4 + [final] * 5, **({"nu": nu} if nu else {})},
+        "final_return": final,
         "final_episodes": 40, "steps": 100_000, "wall_time_s": 60.0, "sps": 1666,
         "provenance": {"commit": "0" * 40, "dirty": False}, "run_dir": f"{env}__{agent}__{seed}__1700000000"},
         indent=1) + "\n")
@@ -301,6 +309,67 @@ def test_random_policy_stores_its_return_where_plot_normalises_by_it(tmp_path):
     assert rows[1]["agent"] == "ee_first_exp" and rows[1]["estimate"] == pytest.approx(3.0)
 
 
+SQUARE_WAVE = [1, 1, 1, 0, 0, 0, 1, 1, 0, 0]  # the interval schedule's nu, one value a 10k steps
+SQUARE_WAVE_SWITCHES = [(40_000, "↓"), (70_000, "↑"), (90_000, "↓")]
+
+
+@pytest.mark.parametrize("nu, switches", [
+    (SQUARE_WAVE, SQUARE_WAVE_SWITCHES),
+    ([1, 1, 0, 0, 0, 0, 0, 0, 0, 0], [(30_000, "↓")]),  # first_exp: one switch, for good
+    ([1, 1, 0.5, 0, 0, 0.25, 1, 1, 1, 1], [(40_000, "↓"), (70_000, "↑")]),  # straddling rollouts: 0.5 still explores
+    ([0] * 10, []),  # no_exp never explores
+])
+def test_stage_switches_are_the_first_points_past_one_half(nu, switches):
+    assert plot.stage_switches(10_000 * np.arange(1, 11), np.array(nu, dtype=float)) == switches
+
+
+def test_event_files_and_records_give_the_same_stage_switches_and_runs_without_nu_none(tmp_path):
+    runs, records = tmp_path / "runs", tmp_path / "results"
+    steps = 10_000 * np.arange(1, 11)  # logged at the records' bin ends, where both must agree
+    write_run(runs, "Hopper-v5", "ee_interval", 1, steps, np.ones(10), scalars={"charts/nu": (steps, SQUARE_WAVE)})
+    write_run(runs, "Hopper-v5", "ppo", 1, steps, np.ones(10))
+    write_record(records, "Hopper-v5", "ee_interval", 1, 1.0, nu=SQUARE_WAVE)
+    write_record(records, "Hopper-v5", "ppo", 1, 1.0)
+    for source in (runs, records):
+        loaded = plot.load_runs([source])
+        (seed, *_, switches, _), = loaded[("Hopper-v5", "ee_interval")]
+        assert (seed, switches) == (1, SQUARE_WAVE_SWITCHES)
+        assert loaded[("Hopper-v5", "ppo")][0][3] == []
+
+
+def test_switch_marks_are_dashed_lines_where_seeds_agree_and_ticks_per_seed_where_they_differ():
+    _, (agree, differ, alone) = plot.plt.subplots(1, 3)
+    assert plot.mark_switches(agree, {1: SQUARE_WAVE_SWITCHES, 2: SQUARE_WAVE_SWITCHES}, "C3") == \
+        "all 2 seeds: ↓40k ↑70k ↓90k"
+    assert [(line.get_xdata()[0], line.get_linestyle(), line.get_color()) for line in agree.lines] == [
+        (40_000, "--", "C3"), (70_000, "--", "C3"), (90_000, "--", "C3")]
+    adaptive = {1: [(34_000, "↓")], 2: [(1_254_000, "↓"), (2_000_000, "↑")], 3: []}
+    assert plot.mark_switches(differ, adaptive, "C4") == "seed 1: ↓30k; seed 2: ↓1.25M ↑2M; seed 3: none"
+    assert [list(line.get_xdata()) for line in differ.lines] == [[34_000], [1_254_000, 2_000_000], []]
+    assert all(line.get_marker() == "|" and line.get_color() == "C4" for line in differ.lines)
+    assert plot.mark_switches(alone, {7: SQUARE_WAVE_SWITCHES}, "C5") == "seed 7: ↓40k ↑70k ↓90k"
+    assert len(alone.lines) == 3
+    plot.plt.close("all")
+
+
+def test_plot_lists_the_ee_agents_stage_switches_below_the_per_task_table(tmp_path):
+    records = tmp_path / "results"
+    for seed in range(1, 6):
+        write_record(records, "Hopper-v5", "ppo", seed, 100.0)
+        write_record(records, "Hopper-v5", "ee_interval", seed, 200.0, nu=SQUARE_WAVE)
+    write_record(records, "Hopper-v5", "ee_adaptive", 1, 300.0, nu=[1, 1, 0.25, 0, 0, 0, 0, 0, 0, 0])
+    write_record(records, "Hopper-v5", "ee_adaptive", 2, 300.0, nu=[1, 1, 1, 1, 0.5, 0, 0, 1, 0, 0])
+    out = tmp_path / "fig"
+    result = subprocess.run([sys.executable, str(REPO / "scripts" / "plot.py"), str(records), "--out", str(out),
+                             "--agents", "ppo", "ee_interval", "ee_adaptive"], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    lines = out.with_suffix(".md").read_text(encoding="utf-8").splitlines()
+    start = lines.index("Stage switches (explore -> imitate ↓, imitate -> explore ↑; where nu crosses 0.5, to 10k steps):")
+    assert lines[start - 2].startswith("| Hopper-v5 | ee_adaptive | 2 |") and lines[start - 1] == ""
+    assert lines[start + 1:start + 4] == ["- Hopper-v5 ee_interval: all 5 seeds: ↓40k ↑70k ↓90k",
+                                          "- Hopper-v5 ee_adaptive: seed 1: ↓30k; seed 2: ↓60k ↑80k ↓90k", ""]
+
+
 def test_figure_presets_pick_the_papers_agents_and_the_sweep_knows_them_all(tmp_path):
     runs = tmp_path / "runs"
     steps = np.arange(100, 1001, 100)
@@ -356,6 +425,21 @@ def test_a_real_runs_record_holds_its_identity_curve_final_and_provenance_and_pl
                        capture_output=True, timeout=120)
         tables.append(out.with_suffix(".md").read_text())
     assert tables[0] == tables[1] and f"| 1 | {record['final_return']:.1f} |" in tables[0]
+
+
+def test_a_record_holds_the_evaluation_after_training_where_the_run_has_one(tmp_path):
+    runs, records = tmp_path / "runs", tmp_path / "results"
+    steps, flags = 1000 * np.arange(1, 11), {"total_timesteps": 10_000, "num_envs": 1, "num_steps": 1000}
+    write_run(runs, "Hopper-v5", "ppo", 1, steps, np.ones(10), flags=flags,
+              scalars={"eval/episodic_return": (range(3), [10.0, 20.0, 60.0])})  # at steps 0, 1, 2, as the scripts log it
+    write_run(runs, "Hopper-v5", "ppo", 2, steps, np.ones(10), flags=flags)  # made before the scripts evaluated
+    made = subprocess.run([sys.executable, str(REPO / "scripts" / "records.py"), str(runs), "--out", str(records)],
+                          capture_output=True, text=True, timeout=120)
+    assert made.returncode == 0 and "2 made" in made.stdout, made.stdout + made.stderr
+    evaluated, older = (json.loads((records / "Hopper-v5" / "ppo" / f"seed{seed}.json").read_text()) for seed in (1, 2))
+    assert (evaluated["eval_return"], evaluated["eval_episodes"]) == (30.0, 3)
+    assert evaluated["final_return"] == older["final_return"] == 1.0  # the evaluation is not a training episode
+    assert not {"eval_return", "eval_episodes"} & older.keys()
 
 
 def test_a_seed_with_a_committed_record_is_done_and_a_finished_run_makes_its_records(tmp_path, fake_python):
