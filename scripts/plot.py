@@ -27,8 +27,9 @@ each switch of each seed. The marks do not say the direction; OUT.md does, below
 line per env and agent that switches, its steps to 10k, once for all seeds where they are the same.
 
 Across tasks (OUT.md's second table, OUT_aggregate.csv), with runs on two or more tasks: per agent, the
-IQM of its normalised scores over its tasks and seeds, and for each EE agent (`ee_*`) its probability of
-improvement over each baseline plotted with it (ppo, ppo_rnd, ppo_gasil), with a 95% stratified-bootstrap
+IQM of its normalised scores over its tasks and seeds, and for each EE agent (`ee_*`) not among the
+--baselines its probability of improvement over each baseline plotted with it (ppo, ppo_rnd, ppo_gasil by
+default; e.g. `--baselines ee_first_exp` to compare ee_adaptive with it), with a 95% stratified-bootstrap
 CI (rliable, 2,000 resamples, fixed random state) when each of its tasks has 5 or more seeds of each
 agent compared (else the interval is omitted, and said so, as per env). A seed's normalised score on a task is
 (final - random) / (reference - random): random is the uniformly random policy's return on the task
@@ -40,7 +41,8 @@ and pin the best near 1), taken from runs of the same length, reward setting and
 reference scores are not. The IQM drops the top and bottom quarter of scores, so a task where PPO only
 just beats random (a large scale) does not swamp it, and the probability of improvement compares seeds
 task by task, where no scale enters. A task without the reference's runs is left out, and said so; one
-where the reference does not beat random has no scale: an error. Where an agent's seed counts differ
+where the reference does not beat random has no scale: an error (scripts/results.py, which reports whatever
+runs are in, leaves it out and says so). Where an agent's seed counts differ
 across its tasks, each task gives its lowest n seeds, n the smallest count, as the bootstrap needs as
 many runs on each task.
 """
@@ -71,7 +73,7 @@ FIGURES = {
     "4": ["ee_first_exp", "ee_no_exp", "ee_random_exp"],
     "5": ["ppo_gasil", "direct_b1", "direct_b2", "direct_b4", "direct_b8", "direct_b16"],
 }
-# What the EE agents (`ee_*`) are compared with across tasks, where plotted.
+# What the EE agents (`ee_*`) are compared with across tasks, where plotted (--baselines' default).
 BASELINES = ["ppo", "ppo_rnd", "ppo_gasil"]
 
 
@@ -104,6 +106,12 @@ def stage_switches(steps: np.ndarray, nu: np.ndarray) -> Switches:
 Run = tuple[int, np.ndarray, np.ndarray, Switches, float]  # seed, steps, returns, stage switches, final return
 
 
+def record_run(record: dict) -> Run:
+    """A compact record as a run (without a nu curve, it has no stage switches)."""
+    return (record["seed"], *record_curve(record, "episodic_return"), stage_switches(*record_curve(record, "nu")),
+            record["final_return"])
+
+
 def load_runs(folders: list[Path]) -> dict[tuple[str, str], list[Run]]:
     """(env, agent) -> its runs, one for every run directory with events and every compact record under the
     folders (a run without a nu curve has no stage switches)."""
@@ -111,9 +119,7 @@ def load_runs(folders: list[Path]) -> dict[tuple[str, str], list[Run]]:
     for folder in folders:
         for path in sorted(folder.rglob("*.json")):
             record = json.loads(path.read_text())
-            runs[(record["env"], record["agent"])].append((record["seed"], *record_curve(record, "episodic_return"),
-                                                           stage_switches(*record_curve(record, "nu")),
-                                                           record["final_return"]))
+            runs[(record["env"], record["agent"])].append(record_run(record))
         for run_dir in sorted({path.parent for path in folder.rglob("events.out.tfevents.*")}):
             match = RUN_NAME.match(run_dir.name)
             if not match:
@@ -182,6 +188,15 @@ def bootstrap_ci(statistic, *scores: np.ndarray) -> tuple[float, float]:
     return float(ci["scores"][0, 0]), float(ci["scores"][1, 0])
 
 
+def probability_of_improvement(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """rliable's probability of improvement of (runs x tasks) scores x over y, as the one-metric array its
+    interval estimates take: per task the chance that a run of x beats a run of y, ties counted half (the
+    Mann-Whitney U over n m), averaged over tasks. In numpy, as rliable's one scipy call a task makes each
+    2,000-resample interval take seconds."""
+    x, y = x[:, None, :], y[None, :, :]  # every pair of runs, task by task
+    return np.array([((x > y) + 0.5 * (x == y)).mean(axis=(0, 1)).mean()])
+
+
 def interval(finals: np.ndarray) -> tuple[float, float, str]:
     """(low, high, what it is) for a group's finals: a 95% stratified-bootstrap CI of the mean (rliable)
     from MIN_SEEDS_FOR_CI seeds on, the range of the seeds below that, nothing for one seed."""
@@ -193,9 +208,10 @@ def interval(finals: np.ndarray) -> tuple[float, float, str]:
     return float("nan"), float("nan"), "none (1 seed)"
 
 
-def random_returns(path: Path, envs: list[str]) -> dict[str, float]:
-    """Each env's random-policy return, from the table `scripts/random_policy.py --out` writes; a missing one
-    ends the program with a one-line error naming the command that makes it."""
+def random_returns(path: Path, envs: list[str], key: str = "return") -> dict[str, float]:
+    """Each env's random-policy return (or, with key "std", the std of its episodes' returns), from the table
+    `scripts/random_policy.py --out` writes; a missing one ends the program with a one-line error naming the
+    command that makes it."""
     try:
         table = json.loads(path.read_text())
     except (OSError, ValueError) as error:
@@ -204,9 +220,9 @@ def random_returns(path: Path, envs: list[str]) -> dict[str, float]:
     returns = {}
     for env in envs:
         try:
-            returns[env] = float(table[env]["return"])
+            returns[env] = float(table[env][key])
         except (KeyError, TypeError, ValueError):
-            sys.exit(f"error: no random-policy return for {env} in {path}; add it with "
+            sys.exit(f"error: no random-policy {key} for {env} in {path}; add it with "
                      f"python scripts/random_policy.py --env {env} --out {path}")
     return returns
 
@@ -239,9 +255,12 @@ def aggregate_row(metric: str, agent: str, baseline: str, envs: list[str], stati
             "interval_high": high, "interval": method}
 
 
-def across_tasks(runs: dict, agents: list[str], reference: str, random_path: Path) -> tuple[list[dict], list[str]]:
-    """The across-task rows (each agent's IQM of normalised scores; each EE agent's probability of improvement
-    over each baseline) and the markdown lines that show them, or the line that says why there are none."""
+def across_tasks(runs: dict, agents: list[str], reference: str, random_path: Path,
+                 baselines: list[str] = BASELINES, leave_out_unscaled: bool = False) -> tuple[list[dict], list[str]]:
+    """The across-task rows (each agent's IQM of normalised scores; each EE agent not among the baselines, its
+    probability of improvement over each baseline) and the markdown lines that show them, or the line that
+    says why there are none. A task where the reference does not beat random is an error, or with
+    leave_out_unscaled left out and said so (for a report that must be made from whatever runs are in)."""
     envs = sorted({env for env, agent in runs if agent in agents})
     if len(envs) < 2:
         return [], [f"Across tasks: none; the aggregate needs two or more tasks, and the data hold one ({envs[0]})."]
@@ -250,15 +269,21 @@ def across_tasks(runs: dict, agents: list[str], reference: str, random_path: Pat
         return [], [f"Across tasks: none; the aggregate needs two or more tasks with runs of {reference} to "
                     f"normalise by, and it has {len(normalised)} (choose another agent with --reference)."]
     randoms = random_returns(random_path, normalised)
+    reference_means = {env: float(np.mean([final for *_, final in runs[(env, reference)]])) for env in normalised}
+    unscaled = [env for env in normalised if reference_means[env] <= randoms[env]]
+    if unscaled and not leave_out_unscaled:
+        env = unscaled[0]
+        sys.exit(f"error: on {env} {reference}'s mean final return ({reference_means[env]:.1f}) is not above the "
+                 f"random policy's ({randoms[env]:.1f}), so it gives no scale; choose another agent with --reference")
+    scaled = [env for env in normalised if env not in unscaled]
+    if len(scaled) < 2:
+        return [], [f"Across tasks: none; the aggregate needs two or more tasks where {reference} beats the random "
+                    f"policy, to normalise by, and it has {len(scaled)} (it does not on {' '.join(unscaled)})."]
     scores = defaultdict(lambda: defaultdict(dict))  # agent -> env -> seed -> normalised score
-    for env in normalised:
-        reference_mean = float(np.mean([final for *_, final in runs[(env, reference)]]))
-        if reference_mean <= randoms[env]:
-            sys.exit(f"error: on {env} {reference}'s mean final return ({reference_mean:.1f}) is not above the random "
-                     f"policy's ({randoms[env]:.1f}), so it gives no scale; choose another agent with --reference")
+    for env in scaled:
         for agent in agents:
             for seed, *_, final in runs.get((env, agent), []):
-                scores[agent][env][seed] = (final - randoms[env]) / (reference_mean - randoms[env])
+                scores[agent][env][seed] = (final - randoms[env]) / (reference_means[env] - randoms[env])
 
     from rliable import metrics  # the plot extra's; only needed here
 
@@ -266,15 +291,18 @@ def across_tasks(runs: dict, agents: list[str], reference: str, random_path: Pat
                           lambda x: np.array([metrics.aggregate_iqm(x)]), scores[agent])
             for agent in agents if scores[agent]]
     rows += [aggregate_row(f"P(improvement over {baseline})", agent, baseline,
-                           sorted(scores[agent].keys() & scores[baseline].keys()),
-                           lambda x, y: np.array([metrics.probability_of_improvement(x, y)]),
+                           sorted(scores[agent].keys() & scores[baseline].keys()), probability_of_improvement,
                            scores[agent], scores[baseline])
-             for agent in agents if agent.startswith("ee_") for baseline in BASELINES if scores[baseline]]
+             for agent in agents if agent.startswith("ee_") and agent not in baselines
+             for baseline in baselines if scores[baseline]]
     lines = [f"Across tasks: normalised score = (final return - random) / ({reference}'s mean final return - random) "
              f"per task, where random is the uniformly random policy's return ({random_path}): 0 is random, 1 is "
              f"{reference}'s mean."]
     if left_out := [env for env in envs if env not in normalised]:
         lines.append(f"Left out: {' '.join(left_out)} (no runs of {reference} to normalise by).")
+    if unscaled:
+        lines.append(f"Left out: {' '.join(unscaled)} ({reference}'s mean final return is not above the random "
+                     f"policy's, so it gives no scale).")
     lines += ["", "| metric | agent | tasks × seeds | estimate | interval |", "|---|---|---|---|---|"]
     lines += [f"| {r['metric']} | {r['agent']} | {len(r['tasks'].split())} × {r['seeds'] or '-'} | "
               + (f"{r['estimate']:.2f}" if r["seeds"] else "-") + " | "
@@ -290,32 +318,15 @@ def write_csv(path: Path, rows: list[dict]) -> None:
         writer.writerows(rows)
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("folders", nargs="+", type=Path, help="folders holding run directories")
-    parser.add_argument("--out", required=True, type=Path, help="writes OUT.png, OUT.csv and OUT.md")
-    choice = parser.add_mutually_exclusive_group()
-    choice.add_argument("--agents", nargs="+", help="the agents to show, in this order (default: all found)")
-    choice.add_argument("--figure", choices=sorted(FIGURES), help="the agents of the paper's Fig. 3, 4 or 5")
-    parser.add_argument("--points", type=int, default=50, help="step bins per curve")
-    parser.add_argument("--title", default="", help="a line above the panels (e.g. the machine and run length)")
-    parser.add_argument("--reference", default="ppo", help="the agent whose mean final return is 1 across tasks")
-    parser.add_argument("--random-returns", type=Path, default=Path("results/random_returns.json"),
-                        help="each task's random-policy return, 0 across tasks (from scripts/random_policy.py --out)")
-    args = parser.parse_args()
-    if missing := [str(f) for f in args.folders if not f.is_dir()]:
-        parser.error(f"no such folder: {' '.join(missing)}")
-    if args.points < 2:
-        parser.error(f"--points must be at least 2, got {args.points}")
-
-    every_run = load_runs(args.folders)  # the reference agent's too, when it is not plotted
-    agents = args.agents or FIGURES.get(args.figure) or sorted({agent for _, agent in every_run})
+def write_plot(every_run: dict, agents: list[str], out: Path, points: int, title: str, reference: str,
+               random_path: Path, baselines: list[str], leave_out_unscaled: bool = False) -> list[str]:
+    """Draws the agents' runs among every_run ((env, agent) -> runs; the reference agent's too, when it is not
+    plotted) and writes OUT.png, OUT.csv, OUT.md and, with an aggregate, OUT_aggregate.csv (across_tasks says
+    what leave_out_unscaled does); returns OUT.md's lines."""
     runs = {key: value for key, value in every_run.items() if key[1] in agents}
-    if not runs:
-        sys.exit(f"error: no runs with {TAG} for agents {' '.join(agents)} under {' '.join(map(str, args.folders))}")
     envs = sorted({env for env, _ in runs})
     # Before anything is written: bad input to the normalisation ends the program here.
-    aggregate, aggregate_lines = across_tasks(every_run, agents, args.reference, args.random_returns)
+    aggregate, aggregate_lines = across_tasks(every_run, agents, reference, random_path, baselines, leave_out_unscaled)
 
     figure, axes = plt.subplots(1, len(envs), figsize=(5 * len(envs), 4), squeeze=False)
     rows, switch_lines = [], []
@@ -324,7 +335,7 @@ def main() -> None:
             if (env, agent) not in runs:
                 continue
             group = sorted(runs[(env, agent)], key=lambda run: run[0])
-            edges = np.linspace(0, min(steps.max() for _, steps, *_ in group), args.points + 1)
+            edges = np.linspace(0, min(steps.max() for _, steps, *_ in group), points + 1)
             curves = np.array([binned_curve(steps, returns, edges) for _, steps, returns, *_ in group])
             centres = (edges[:-1] + edges[1:]) / 2
             mean, std = np.nanmean(curves, 0), np.nanstd(curves, 0)
@@ -344,13 +355,14 @@ def main() -> None:
         ax.xaxis.set_major_formatter(EngFormatter())  # 200k, 1M: readable in a narrow panel
         ax.set_ylabel("episodic return")
         ax.legend(fontsize="small")
-    if args.title:
-        figure.suptitle(textwrap.fill(args.title, 12 * figure.get_figwidth()), fontsize="medium")
+    if title:
+        figure.suptitle(textwrap.fill(title, 12 * figure.get_figwidth()), fontsize="medium")
     figure.tight_layout()
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    figure.savefig(args.out.with_suffix(".png"), dpi=120)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    figure.savefig(out.with_suffix(".png"), dpi=120)
+    plt.close(figure)  # a caller drawing several figures keeps one open at a time
 
-    write_csv(args.out.with_suffix(".csv"), rows)
+    write_csv(out.with_suffix(".csv"), rows)
     lines = ["| env | agent | seeds | final return, mean ± std (ddof 1) | per seed | interval |", "|---|---|---|---|---|---|"]
     lines += [f"| {r['env']} | {r['agent']} | {r['seeds']} | {r['final_mean']:.1f}"
               + (f" ± {r['final_std']:.1f}" if r["seeds"] > 1 else "") + f" | {r['finals'].replace(' ', ', ')} | "
@@ -360,11 +372,40 @@ def main() -> None:
         heading = "Stage switches (explore -> imitate ↓, imitate -> explore ↑; where nu crosses 0.5, to 10k steps):"
         lines += ["", heading, *switch_lines]
     if aggregate:
-        write_csv(args.out.with_name(args.out.name + "_aggregate.csv"), aggregate)
+        write_csv(out.with_name(out.name + "_aggregate.csv"), aggregate)
     lines += [""] + aggregate_lines
-    args.out.with_suffix(".md").write_text("\n".join(lines) + "\n", encoding="utf-8")  # the switches' arrows
+    out.with_suffix(".md").write_text("\n".join(lines) + "\n", encoding="utf-8")  # the switches' arrows
+    print(f"wrote {out.with_suffix('.png')}, .csv" + (", _aggregate.csv" if aggregate else "") + " and .md")
+    return lines
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("folders", nargs="+", type=Path, help="folders holding run directories")
+    parser.add_argument("--out", required=True, type=Path, help="writes OUT.png, OUT.csv and OUT.md")
+    choice = parser.add_mutually_exclusive_group()
+    choice.add_argument("--agents", nargs="+", help="the agents to show, in this order (default: all found)")
+    choice.add_argument("--figure", choices=sorted(FIGURES), help="the agents of the paper's Fig. 3, 4 or 5")
+    parser.add_argument("--points", type=int, default=50, help="step bins per curve")
+    parser.add_argument("--title", default="", help="a line above the panels (e.g. the machine and run length)")
+    parser.add_argument("--reference", default="ppo", help="the agent whose mean final return is 1 across tasks")
+    parser.add_argument("--random-returns", type=Path, default=Path("results/random_returns.json"),
+                        help="each task's random-policy return, 0 across tasks (from scripts/random_policy.py --out)")
+    parser.add_argument("--baselines", nargs="+", default=BASELINES,
+                        help="what each EE agent (ee_*) not among them is compared with across tasks, where plotted")
+    args = parser.parse_args()
+    if missing := [str(f) for f in args.folders if not f.is_dir()]:
+        parser.error(f"no such folder: {' '.join(missing)}")
+    if args.points < 2:
+        parser.error(f"--points must be at least 2, got {args.points}")
+
+    every_run = load_runs(args.folders)
+    agents = args.agents or FIGURES.get(args.figure) or sorted({agent for _, agent in every_run})
+    if not any(agent in agents for _, agent in every_run):
+        sys.exit(f"error: no runs with {TAG} for agents {' '.join(agents)} under {' '.join(map(str, args.folders))}")
+    lines = write_plot(every_run, agents, args.out, args.points, args.title, args.reference, args.random_returns,
+                       args.baselines)
     print("\n".join(lines))
-    print(f"wrote {args.out.with_suffix('.png')}, .csv" + (", _aggregate.csv" if aggregate else "") + " and .md")
 
 
 if __name__ == "__main__":

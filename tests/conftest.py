@@ -1,6 +1,8 @@
-"""Helpers shared by the tests: run an agent script's main() in-process, read its TensorBoard events."""
+"""Helpers shared by the tests: run an agent script's main() in-process, read its TensorBoard events, write a
+compact record."""
 
 import importlib
+import json
 import os
 import subprocess
 import sys
@@ -60,3 +62,21 @@ def assert_clear_error(script: str, flags: list[str], fragment: str, runs_dir: P
     else:
         assert code == 2 and fragment in capsys.readouterr().err
     assert not runs_dir.exists() or not list(runs_dir.iterdir())
+
+
+def write_record(folder: Path, env: str, agent: str, seed: int, final: float, nu: list | None = None,
+                 steps: int = 100_000, provenance: dict | None = None) -> None:
+    """A compact record as scripts/records.py writes it: the steps in 10 bins, ending at the final return; with nu
+    (10 bins), an EE agent's; provenance by default a clean tree at commit 000..."""
+    path = folder / env / agent / f"seed{seed}.json"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    flags = {"exp_name": agent, "seed": seed, "env": env, "episodic": True, "total_timesteps": steps,
+             "num_envs": 1, "num_steps": 2000}
+    path.write_text(json.dumps({
+        "agent": agent, "env": env, "seed": seed, "flags": flags, "bin_steps": steps // 10,
+        "curves": {"episodic_return": [None] + [final / 2] * 4 + [final] * 5, **({"nu": nu} if nu else {})},
+        "final_return": final,
+        "final_episodes": 40, "steps": steps, "wall_time_s": 60.0, "sps": 1666,
+        "provenance": provenance or {"commit": "0" * 40, "dirty": False},
+        "run_dir": f"{env}__{agent}__{seed}__1700000000"},
+        indent=1) + "\n")

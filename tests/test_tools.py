@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from torch.utils.tensorboard import SummaryWriter
 
-from conftest import REPO
+from conftest import REPO, write_record
 
 sys.path.insert(0, str(REPO / "scripts"))
 import plot  # noqa: E402
@@ -170,22 +170,6 @@ def test_binned_curve_averages_each_bin_and_carries_over_empty_ones():
     edges = np.array([0.0, 10.0, 20.0, 30.0])
     curve = plot.binned_curve(np.array([2, 5, 25]), np.array([1.0, 3.0, 7.0]), edges)
     np.testing.assert_array_equal(curve, [2.0, 2.0, 7.0])
-
-
-def write_record(folder, env, agent, seed, final, nu=None):
-    """A compact record as scripts/records.py writes it: 100k steps in bins of 10k, ending at the final return;
-    with nu (10 bins), an EE agent's."""
-    path = folder / env / agent / f"seed{seed}.json"
-    path.parent.mkdir(parents=True, exist_ok=True)
-    flags = {"exp_name": agent, "seed": seed, "env": env, "episodic": True, "total_timesteps": 100_000,
-             "num_envs": 1, "num_steps": 2000}
-    path.write_text(json.dumps({
-        "agent": agent, "env": env, "seed": seed, "flags": flags, "bin_steps": 10_000,
-        "curves": {"episodic_return": [None] + [final / 2] * 4 + [final] * 5, **({"nu": nu} if nu else {})},
-        "final_return": final,
-        "final_episodes": 40, "steps": 100_000, "wall_time_s": 60.0, "sps": 1666,
-        "provenance": {"commit": "0" * 40, "dirty": False}, "run_dir": f"{env}__{agent}__{seed}__1700000000"},
-        indent=1) + "\n")
 
 
 # Per task: the random policy's return and PPO's mean final return (HalfCheetah's random return is negative).

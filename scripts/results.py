@@ -1,0 +1,322 @@
+"""docs/results.md from the results store: the paper's Figs. 3-5 and adaptive nu, with the paper's claims answered.
+
+    python scripts/results.py results --out docs/results.md
+
+Reads the compact records (scripts/records.py) in the store's layout, STORE/{env}/{agent}/seed{S}.json, and
+keeps those of a grid below: one of its agents on one of its tasks, seeds 1-5, 1,000,000 steps, episodic
+reward. Any other record is counted as left out; records a folder deeper, as results/parity/ holds, belong to
+another study and are not read. For each grid with records, scripts/plot.py draws its figure and writes its
+tables next to --out (results/{grid}.png, .md, .csv), the across-task scores normalised by ppo's runs as
+there. --out then holds:
+- how it was made: this command, and the commits and CPUs of the records used (the grids are to be run
+  on one commit of the code, issue 13, so more than one is said);
+- each grid's progress: runs done of its total, and the (task, agent) cells missing or short of seeds,
+  with the seeds present;
+- the paper's Sec. 5.2 claims (issue 13), each answered yes, no or unclear by the rule stated beside it,
+  from the numbers present, and `pending (k of n runs)` until every run the claim needs is in;
+- each grid's figure and plot.py's tables; for the adaptive grid, also its probability of improvement
+  over ee_first_exp and ee_interval task by task.
+"""
+
+import argparse
+import json
+import shlex
+import sys
+from collections import Counter
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import parity  # noqa: E402
+import plot  # noqa: E402
+
+SEEDS = [1, 2, 3, 4, 5]
+STEPS = 1_000_000
+POINTS = 50  # step bins per curve: 20k steps each
+REFERENCE = "ppo"  # 1 on the normalised scale across tasks (0 is the random policy), as in plot.py
+MAIN_TASKS = ["Hopper-v5", "Walker2d-v5", "HalfCheetah-v5"]  # where the paper claims EE wins
+
+
+class Grid(NamedTuple):
+    title: str
+    agents: list[str]
+    tasks: list[str]
+    baselines: list[str]  # what each EE agent not among them is compared with across tasks, where plotted
+
+
+GRIDS = {
+    "fig3": Grid("Fig. 3: the five agents on the six tasks (issue 13)", plot.FIGURES["3"],
+                 MAIN_TASKS + ["Swimmer-v5", "Ant-v5", "Humanoid-v5"], plot.BASELINES),
+    "fig4": Grid("Fig. 4: the exploration-stage ablations (issue 14)", plot.FIGURES["4"], MAIN_TASKS, plot.BASELINES),
+    "fig5": Grid("Fig. 5: direct mixing, beta 1 to 16 (issue 14)", plot.FIGURES["5"], MAIN_TASKS, plot.BASELINES),
+    "adaptive": Grid("Adaptive nu beside the paper's schedules (issue 15)",
+                     ["ee_adaptive", "ee_first_exp", "ee_interval"], MAIN_TASKS, ["ee_first_exp", "ee_interval"]),
+}
+EE_AGENTS, BASELINES = ["ee_interval", "ee_first_exp"], plot.BASELINES  # claims (a), (b) and (d)
+SWIMMER, FAILING_TASKS = "Swimmer-v5", ["Ant-v5", "Humanoid-v5"]  # claims (b) and (c)
+ORDER_TASKS = MAIN_TASKS + [SWIMMER]  # claim (d): where the paper's agents learn, so an order of finals means something
+EQUIVALENCE_MARGIN = 0.2  # claim (b): "about GASIL's level" is within 20% of GASIL's gain over the random policy
+RANDOM_STDS = 2  # claim (c): failing is ending below the random return + 2 of its episodes' stds
+
+Records = dict[tuple[str, str, int], dict]  # (env, agent, seed) -> record
+
+
+def load_records(store: Path) -> tuple[Records, int]:
+    """The records of the grids, and how many other records the store holds."""
+    cells = {(env, agent) for grid in GRIDS.values() for env in grid.tasks for agent in grid.agents}
+    records, left_out = {}, 0
+    for path in sorted(store.glob("*/*/seed*.json")):
+        try:
+            record = json.loads(path.read_text())
+            key, flags = (record["env"], record["agent"], record["seed"]), record["flags"]
+            in_grid = key[:2] in cells and key[2] in SEEDS and flags["total_timesteps"] == STEPS and flags["episodic"]
+        except (OSError, ValueError, KeyError, TypeError) as error:
+            sys.exit(f"error: {path} is not a record of scripts/records.py ({type(error).__name__}: {error})")
+        if in_grid:
+            records[key] = record
+        else:
+            left_out += 1
+    return records, left_out
+
+
+def finals(records: Records, env: str, agent: str) -> np.ndarray:
+    """The final returns of an agent's seeds on a task, in seed order."""
+    return np.array([records[(env, agent, seed)]["final_return"] for seed in SEEDS if (env, agent, seed) in records])
+
+
+def runs_done(records: Records, agents: list[str], tasks: list[str]) -> tuple[int, int]:
+    """(runs in, runs of the cells) for these agents on these tasks, seeds 1-5."""
+    done = sum((env, agent, seed) in records for env in tasks for agent in agents for seed in SEEDS)
+    return done, len(tasks) * len(agents) * len(SEEDS)
+
+
+def pending(records: Records, agents: list[str], tasks: list[str]) -> str:
+    """`pending (k of n runs)` while any run a claim needs is missing, else the empty string."""
+    done, total = runs_done(records, agents, tasks)
+    return f"pending ({done} of {total} runs)" if done < total else ""
+
+
+def with_ci(estimate: float, low: float, high: float, digits: int) -> str:
+    """An estimate and its CI, or why it has none (a CI is nan below 5 seeds)."""
+    ci = f"[{low:.{digits}f}, {high:.{digits}f}]" if not np.isnan(low) else "(no CI: <5 seeds)"
+    return f"{estimate:.{digits}f} {ci}"
+
+
+def improvement(records: Records, env: str, agent: str, baseline: str) -> tuple[float, float, float] | None:
+    """P(a seed of agent ends above a seed of baseline) on the task (plot.py's probability of improvement on one
+    task: ties half), with its 95% stratified-bootstrap CI where each has 5 seeds (else nan); None without runs
+    of both."""
+    x, y = finals(records, env, agent)[:, None], finals(records, env, baseline)[:, None]
+    if not x.size or not y.size:
+        return None
+    low = high = float("nan")
+    if min(len(x), len(y)) >= plot.MIN_SEEDS_FOR_CI:
+        low, high = plot.bootstrap_ci(plot.probability_of_improvement, x, y)
+    return float(plot.probability_of_improvement(x, y)[0]), low, high
+
+
+def improvement_table(records: Records, tasks: list[str], agents: list[str], baselines: list[str]) -> tuple[list, list]:
+    """Each agent's P(agent > baseline) on each task, as (estimate, low, high) or None, and the table showing them."""
+    lines = ["| task | agent | " + " | ".join(f"P(> {baseline})" for baseline in baselines) + " |",
+             "|---|---|" + "---|" * len(baselines)]
+    found = []
+    for env in tasks:
+        for agent in agents:
+            row = [improvement(records, env, agent, baseline) for baseline in baselines]
+            found += row
+            lines.append(f"| {env} | {agent} | " + " | ".join(with_ci(*p, 2) if p else "no runs" for p in row) + " |")
+    return found, lines
+
+
+def claim_a(records: Records) -> tuple[str, str, list[str]]:
+    found, table = improvement_table(records, MAIN_TASKS, EE_AGENTS, BASELINES)
+    answer = pending(records, EE_AGENTS + BASELINES, MAIN_TASKS)
+    if not answer:  # every comparison has 5 seeds a side, so a CI
+        answer = ("yes" if all(low > 0.5 for _, low, _ in found) else
+                  "no" if any(high < 0.5 for _, _, high in found) else "unclear")
+    rule = ("yes if, on each of Hopper, Walker2d and HalfCheetah, both EE agents' P(EE > baseline) over each of "
+            "ppo, ppo_rnd and ppo_gasil has a 95% CI above 0.5; no if any has a CI below 0.5; else unclear.")
+    return answer, rule, table
+
+
+def claim_b(records: Records, randoms: dict[str, float]) -> tuple[str, str, list[str]]:
+    rule = (f"yes if, for both EE agents, the Welch 95% CI of mean final return (EE) - (ppo_gasil) on Swimmer lies "
+            f"within the margin, ±{EQUIVALENCE_MARGIN:.0%} of ppo_gasil's gain over the random policy; no if either "
+            f"lies wholly outside it (a clear gap); else unclear.")
+    answer = pending(records, EE_AGENTS + ["ppo_gasil"], [SWIMMER])
+    gasil = finals(records, SWIMMER, "ppo_gasil")
+    if len(gasil) < 2:  # Welch's interval needs two seeds a side
+        return answer, rule, [f"- ppo_gasil on Swimmer: {len(gasil)} seeds, too few for Welch's interval"]
+    margin = EQUIVALENCE_MARGIN * abs(gasil.mean() - randoms[SWIMMER])
+    lines = [f"- margin ±{margin:.1f}: {EQUIVALENCE_MARGIN:.0%} of |ppo_gasil's mean final return {gasil.mean():.1f} "
+             f"- random's {randoms[SWIMMER]:.1f}|"]
+    within, outside = [], []
+    for agent in EE_AGENTS:
+        ee = finals(records, SWIMMER, agent)
+        if len(ee) < 2:
+            lines.append(f"- {agent} - ppo_gasil: {len(ee)} seeds of {agent}, too few for Welch's interval")
+            continue
+        diff, low, high, p = parity.welch(ee, gasil)
+        within.append(-margin <= low and high <= margin)
+        outside.append(low > margin or high < -margin)
+        lines.append(f"- {agent} - ppo_gasil: mean final return {diff:+.1f}, Welch 95% CI [{low:+.1f}, {high:+.1f}], "
+                     f"p = {p:.2f} ({len(ee)} vs {len(gasil)} seeds)")
+    if not answer:
+        answer = "yes" if all(within) else "no" if any(outside) else "unclear"
+    return answer, rule, lines
+
+
+def claim_c(records: Records, randoms: dict[str, float], stds: dict[str, float]) -> tuple[str, str, list[str]]:
+    lines, below, above = [], [], []
+    for env in FAILING_TASKS:
+        threshold = randoms[env] + RANDOM_STDS * stds[env]
+        cells = []
+        for agent in plot.FIGURES["3"]:
+            ends = finals(records, env, agent)
+            if not len(ends):
+                cells.append(f"{agent} no runs")
+                continue
+            low = high = float("nan")
+            if len(ends) >= plot.MIN_SEEDS_FOR_CI:
+                low, high, _ = plot.interval(ends)
+                below.append(high < threshold)
+                above.append(low > threshold)
+            cells.append(f"{agent} {with_ci(ends.mean(), low, high, 1)}")
+        lines.append(f"- {env}: fails below {threshold:.1f} (random {randoms[env]:.1f} + {RANDOM_STDS} × "
+                     f"{stds[env]:.1f}); mean final return [95% CI]: " + "; ".join(cells))
+    answer = pending(records, plot.FIGURES["3"], FAILING_TASKS)
+    if not answer:
+        answer = "yes" if all(below) else "no" if any(above) else "unclear"
+    rule = (f"an agent fails on a task if its mean final return is below the random policy's return + {RANDOM_STDS} "
+            f"stds of the random policy's episode returns (results/random_returns.json): the level a random "
+            f"policy's episodes often reach. yes if every agent's 95% CI (of the mean over its seeds) lies below that "
+            f"on both Ant and Humanoid; no if any agent's lies wholly above it; else unclear.")
+    return answer, rule, lines
+
+
+def claim_d(records: Records) -> tuple[str, str, list[str]]:
+    found, table = improvement_table(records, ORDER_TASKS, ["ee_first_exp"], ["ee_interval"])
+    order = pending(records, EE_AGENTS, ORDER_TASKS)
+    if not order:
+        order = ("no" if any(high < 0.5 for _, _, high in found) else
+                 "yes" if all(estimate >= 0.5 for estimate, _, _ in found) else "unclear")
+    answer = "no" if order == "no" else order if order.startswith("pending") else "unclear"
+    rule = ("two parts. EE_interval drops in its exploration stage: unclear in these runs. At 1M steps the interval "
+            "schedule (ee_ppo.py's period 1M, duty 0.25) holds one period, exploring 0-250k and imitating 250k-1M, "
+            "so there is no exploration stage after an imitation stage to drop in; that needs runs past 1M steps. "
+            f"EE_first_exp ends at or above EE_interval: **{order}**, by the rule: on Hopper, Walker2d, HalfCheetah "
+            "and Swimmer (where the paper's agents learn; on Ant and Humanoid an order of failures says nothing), "
+            "no if any task's P(ee_first_exp > ee_interval) has a 95% CI below 0.5; yes if none does and every "
+            "estimate is at least 0.5; else unclear. The claim: no if the second part is no, else unclear, as the "
+            "first cannot be seen (pending while the second part is).")
+    return answer, rule, table
+
+
+def claims(records: Records, randoms: dict[str, float], stds: dict[str, float]) -> list[str]:
+    lines = ["## Claims (paper Sec. 5.2)", "",
+             "Each answer follows the rule stated with it, from the records above; it is `pending (k of n runs)` "
+             "until every run the claim needs (its agents × tasks × seeds 1-5) is in, though its evidence shows what "
+             "is in. P(A > B) is the probability of improvement on the task: the chance that a seed of A ends above "
+             "a seed of B (ties half), with its 95% stratified-bootstrap CI (rliable, 2,000 resamples) where each "
+             "has 5 seeds."]
+    for heading, (answer, rule, evidence) in [
+            ("(a) EE beats PPO, PPO+RND and PPO+GASIL on Walker2d, Hopper and HalfCheetah", claim_a(records)),
+            ("(b) EE is about GASIL's level on Swimmer", claim_b(records, randoms)),
+            ("(c) Every agent fails on Ant and Humanoid", claim_c(records, randoms, stds)),
+            ("(d) EE_interval drops in its exploration stage, and EE_first_exp ends at or above EE_interval",
+             claim_d(records))]:
+        lines += ["", f"### {heading}", "", f"Answer: **{answer}**.", "", f"Rule: {rule}", "", *evidence]
+    return lines
+
+
+def provenance(records: Records) -> list[str]:
+    """Lines naming the commits and CPUs of the records, with their counts."""
+    made = [record["provenance"] for record in records.values()]
+    commits = Counter(where.get("commit", "unknown")[:7] for where in made)
+    dirty = Counter(where.get("commit", "unknown")[:7] for where in made if where.get("dirty"))
+    cpus = Counter(where.get("cpu", "unknown") for where in made)
+    lines = ["- Commits: " + ", ".join(f"`{commit}` ({count} runs"
+                                       + (f", {dirty[commit]} from a dirty tree" if dirty[commit] else "") + ")"
+                                       for commit, count in commits.most_common()),
+             "- Machines (CPU): " + ", ".join(f"{cpu} ({count} runs)" for cpu, count in cpus.most_common())]
+    if len(commits) > 1:
+        lines.append("- More than one commit: the grids are to be run on one commit of the code (issue 13); check "
+                     "what changed between these before comparing their runs.")
+    return lines
+
+
+def progress(records: Records, grid: Grid) -> list[str]:
+    """A grid's runs done of its total, and its cells missing or short of seeds, a line per task."""
+    done, total = runs_done(records, grid.agents, grid.tasks)
+    if done in (0, total):
+        return [f"- **{grid.title}**: {done} of {total} runs" + (", complete." if done else ".")]
+    lines = [f"- **{grid.title}**: {done} of {total} runs; missing or short of seeds (agent: seeds present):"]
+    for env in grid.tasks:
+        seeds = {agent: [seed for seed in SEEDS if (env, agent, seed) in records] for agent in grid.agents}
+        short = [f"{agent}: " + (" ".join(map(str, present)) or "none")
+                 for agent, present in seeds.items() if len(present) < len(SEEDS)]
+        if not any(seeds.values()):
+            lines.append(f"  - {env}: no runs")
+        elif short:
+            lines.append(f"  - {env}: " + "; ".join(short))
+    return lines
+
+
+def grid_section(records: Records, name: str, grid: Grid, out: Path, random_path: Path) -> list[str]:
+    """A grid's figure and tables, drawn by scripts/plot.py into out.parent/results/."""
+    lines = ["", f"## {grid.title}", ""]
+    done, total = runs_done(records, grid.agents, grid.tasks)
+    if not done:
+        return lines + ["No runs yet."]
+    every_run = {}  # (env, agent) -> runs, on the grid's tasks: the reference's too, to normalise by
+    for (env, agent, _), record in sorted(records.items()):
+        if env in grid.tasks:
+            every_run.setdefault((env, agent), []).append(plot.record_run(record))
+    title = f"{grid.title}: {done} of {total} runs (seeds 1-5, 1M steps, episodic reward)"
+    lines += [f"![{grid.title}](results/{name}.png)", ""]
+    lines += plot.write_plot(every_run, grid.agents, out.parent / "results" / name, POINTS, title, REFERENCE, random_path, grid.baselines,
+                             leave_out_unscaled=True)
+    if name == "adaptive":  # issue 15: does it match ee_first_exp without its constant? task by task
+        compared = [agent for agent in grid.agents if agent not in grid.baselines]
+        lines += ["", "Per task, the probability of improvement (95% CI where each has 5 seeds):", ""]
+        lines += improvement_table(records, grid.tasks, compared, grid.baselines)[1]
+    return lines
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("store", type=Path, help="the results store, e.g. results/")
+    parser.add_argument("--out", type=Path, default=Path("docs/results.md"), help="the document to write")
+    parser.add_argument("--random-returns", type=Path, default=Path("results/random_returns.json"),
+                        help="each task's random-policy return and std (from scripts/random_policy.py --out)")
+    args = parser.parse_args()
+    if not args.store.is_dir():
+        sys.exit(f"error: no such folder: {args.store}")
+
+    tasks = sorted({env for grid in GRIDS.values() for env in grid.tasks})
+    # Before anything is written: a missing random-policy return ends the program here.
+    randoms, stds = (plot.random_returns(args.random_returns, tasks, key) for key in ("return", "std"))
+    records, left_out = load_records(args.store)
+    command = shlex.join(["python", "scripts/results.py", *sys.argv[1:]])
+    lines = ["# Results: the paper's Figs. 3-5 and adaptive nu", "",
+             f"Made by `{command}` from the compact records (scripts/records.py) under `{args.store}`: "
+             f"{len(records)} of the grids below (seeds 1-5, {STEPS:,} steps, episodic reward), and {left_out} others "
+             "left out (other agents, tasks, seeds or run lengths; records in a sub-folder, such as parity/, are "
+             "another study's and not read).", ""]
+    lines += provenance(records) if records else ["- No records yet."]
+    lines += ["", "## Progress", "", "Each grid counts the runs it shares with Fig. 3's (ee_first_exp, ee_interval and "
+              "ppo_gasil on Hopper, Walker2d and HalfCheetah), which are run once.", ""]
+    for grid in GRIDS.values():
+        lines += progress(records, grid)
+    lines += ["", *claims(records, randoms, stds)]
+    for name, grid in GRIDS.items():
+        lines += grid_section(records, name, grid, args.out, args.random_returns)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    print(f"wrote {args.out}: {len(records)} runs of the grids, {left_out} other records left out")
+
+
+if __name__ == "__main__":
+    main()

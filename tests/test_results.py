@@ -1,0 +1,157 @@
+"""scripts/results.py: docs/results.md from a results store, on synthetic records (no training)."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from conftest import REPO, write_record
+
+sys.path.insert(0, str(REPO / "scripts"))
+import plot  # noqa: E402
+import results  # noqa: E402
+
+# Per task: the random policy's return and the std of its episodes' returns (near results/random_returns.json's).
+RANDOM = {"Hopper-v5": (18.0, 22.0), "Walker2d-v5": (2.0, 7.0), "HalfCheetah-v5": (-290.0, 80.0),
+          "Swimmer-v5": (0.5, 9.0), "Ant-v5": (-64.0, 100.0), "Humanoid-v5": (110.0, 28.0)}
+MACHINE = {"commit": "abcdef0123456789" + "0" * 24, "dirty": False, "cpu": "Test CPU A"}
+
+
+@pytest.fixture
+def store(tmp_path):
+    (tmp_path / "results").mkdir()
+    (tmp_path / "random_returns.json").write_text(json.dumps(
+        {env: {"return": value, "std": std} for env, (value, std) in RANDOM.items()}))
+    return tmp_path / "results"
+
+
+def write_cell(store, env, agent, finals, provenance=MACHINE):
+    """An agent's 1M-step records on a task, seeds 1, 2, ... ending at these final returns."""
+    for seed, final in enumerate(finals, start=1):
+        write_record(store, env, agent, seed, final, steps=results.STEPS, provenance=provenance)
+
+
+def make_doc(store):
+    """Runs results.py on the store as a user would; returns its exit, and the document's text where it wrote one."""
+    out = store.parent / "docs" / "results.md"
+    made = subprocess.run([sys.executable, str(REPO / "scripts" / "results.py"), str(store), "--out", str(out),
+                           "--random-returns", str(store.parent / "random_returns.json")],
+                          capture_output=True, text=True, timeout=300)
+    return made, out.read_text(encoding="utf-8") if out.exists() else ""
+
+
+def claim(doc, letter):
+    """The text of a claim's section, from its heading to the next."""
+    return doc.split(f"### ({letter})")[1].split("\n### ")[0].split("\n## ")[0]
+
+
+def test_a_complete_fig3_grid_where_ee_clearly_wins_answers_the_claims_by_their_rules(store):
+    ends = np.arange(1.0, 6.0)  # seeds 1-5: a spread of one a seed
+    for env in results.MAIN_TASKS:  # every EE seed above every baseline seed; ee_first_exp above ee_interval
+        for agent, level in [("ppo", 100), ("ppo_rnd", 110), ("ppo_gasil", 120), ("ee_interval", 1000),
+                             ("ee_first_exp", 1100)]:
+            write_cell(store, env, agent, level + ends)
+        write_cell(store, env, "ee_adaptive", 1050 + ends)  # between the paper's two schedules
+    for agent in plot.FIGURES["3"]:  # Swimmer: everyone at one level; Ant and Humanoid: everyone near random
+        write_cell(store, "Swimmer-v5", agent, 50 + ends)
+        for env in ("Ant-v5", "Humanoid-v5"):
+            write_cell(store, env, agent, RANDOM[env][0] + ends)
+    made, doc = make_doc(store)
+    assert made.returncode == 0, made.stderr
+    assert "- **Fig. 3: the five agents on the six tasks (issue 13)**: 150 of 150 runs, complete." in doc
+    assert "- **Fig. 4: the exploration-stage ablations (issue 14)**: 15 of 45 runs;" in doc  # ee_first_exp's
+    assert "Answer: **yes**." in claim(doc, "a")
+    assert "| Hopper-v5 | ee_interval | 1.00 [1.00, 1.00] | 1.00 [1.00, 1.00] | 1.00 [1.00, 1.00] |" in claim(doc, "a")
+    assert "Answer: **yes**." in claim(doc, "b")  # equal levels: Welch's CI +-2.8, within 20% of 52.5
+    assert "- margin ±10.5: 20% of |ppo_gasil's mean final return 53.0 - random's 0.5|" in claim(doc, "b")
+    assert "Answer: **yes**." in claim(doc, "c")
+    assert "- Ant-v5: fails below 136.0 (random -64.0 + 2 × 100.0)" in claim(doc, "c")
+    # (d): ee_first_exp above ee_interval on Hopper, Walker2d and HalfCheetah, equal on Swimmer (0.5), but the
+    # exploration-stage drop cannot be seen in 1M steps.
+    assert "Answer: **unclear**." in claim(doc, "d") and "ends at or above EE_interval: **yes**" in claim(doc, "d")
+    assert "| Swimmer-v5 | ee_first_exp | 0.50 [" in claim(doc, "d")
+    figure = store.parent / "docs" / "results" / "fig3"
+    assert figure.with_suffix(".png").read_bytes()[:4] == b"\x89PNG"
+    assert "![Fig. 3: the five agents on the six tasks (issue 13)](results/fig3.png)" in doc
+    assert figure.with_suffix(".md").read_text(encoding="utf-8") in doc  # plot.py's tables, whole
+    assert "| Hopper-v5 | ee_first_exp | 5 | 1103.0 ± 1.6 | 1:1101.0, 2:1102.0, 3:1103.0, 4:1104.0, 5:1105.0 | [" in doc
+    assert "| P(improvement over ppo_gasil) | ee_first_exp | 6 × 5 vs 5 |" in doc
+    adaptive = doc.split("## Adaptive nu beside the paper's schedules (issue 15)")[1]
+    assert "| P(improvement over ee_first_exp) | ee_adaptive | 3 × 5 vs 5 | 0.00 | [0.00, 0.00] 95% CI" in adaptive
+    assert "| P(improvement over ee_interval) | ee_adaptive | 3 × 5 vs 5 | 1.00 | [1.00, 1.00] 95% CI" in adaptive
+    assert "| P(improvement over ee_interval) | ee_first_exp |" not in adaptive  # a baseline here, not compared
+    assert "| Walker2d-v5 | ee_adaptive | 0.00 [0.00, 0.00] | 1.00 [1.00, 1.00] |" in adaptive
+    assert "- Commits: `abcdef0` (165 runs)\n- Machines (CPU): Test CPU A (165 runs)\n" in doc
+    assert "More than one commit" not in doc
+
+
+def test_a_partial_store_says_what_is_missing_and_claims_are_pending(store):
+    write_cell(store, "Hopper-v5", "ppo", [100.0, 110.0, 120.0, 130.0, 140.0])
+    write_cell(store, "Hopper-v5", "ee_first_exp", [500.0, 600.0, 700.0],
+               provenance={"commit": "1234567" + "f" * 33, "dirty": True, "cpu": "Test CPU B"})
+    write_cell(store, "Walker2d-v5", "ppo", [-10.0, -5.0])  # below the random policy: no scale on Walker2d
+    write_record(store, "Hopper-v5", "ee_adaptive", 1, 300.0)  # a 100k-step run: not of a grid
+    write_cell(store / "parity", "Hopper-v5", "ppo", [1.0])  # another study's: not read
+    made, doc = make_doc(store)
+    assert made.returncode == 0, made.stderr
+    assert "from the compact records (scripts/records.py) under" in doc
+    assert ": 10 of the grids below (seeds 1-5, 1,000,000 steps, episodic reward), and 1 others left out" in doc
+    assert "- Commits: `abcdef0` (7 runs), `1234567` (3 runs, 3 from a dirty tree)" in doc
+    assert "- Machines (CPU): Test CPU A (7 runs), Test CPU B (3 runs)" in doc
+    assert "- More than one commit: the grids are to be run on one commit of the code" in doc
+    fig3 = doc.split("- **Fig. 3: the five agents on the six tasks (issue 13)**: ")[1].split("\n- **")[0]
+    assert fig3.splitlines() == [
+        "10 of 150 runs; missing or short of seeds (agent: seeds present):",
+        "  - Hopper-v5: ppo_rnd: none; ppo_gasil: none; ee_interval: none; ee_first_exp: 1 2 3",
+        "  - Walker2d-v5: ppo: 1 2; ppo_rnd: none; ppo_gasil: none; ee_interval: none; ee_first_exp: none",
+        "  - HalfCheetah-v5: no runs", "  - Swimmer-v5: no runs", "  - Ant-v5: no runs", "  - Humanoid-v5: no runs"]
+    assert "- **Adaptive nu beside the paper's schedules (issue 15)**: 3 of 45 runs;" in doc
+    assert "- **Fig. 5: direct mixing, beta 1 to 16 (issue 14)**: 0 of 90 runs." in doc
+    assert "Answer: **pending (10 of 75 runs)**." in claim(doc, "a")
+    assert "| Hopper-v5 | ee_first_exp | 1.00 (no CI: <5 seeds) | no runs | no runs |" in claim(doc, "a")
+    assert "Answer: **pending (0 of 15 runs)**." in claim(doc, "b")
+    assert "Answer: **pending (0 of 50 runs)**." in claim(doc, "c")
+    assert "Answer: **pending (3 of 40 runs)**." in claim(doc, "d")
+    assert doc.split("## Fig. 5: direct mixing, beta 1 to 16 (issue 14)\n\n")[1].startswith("No runs yet.")
+    # PPO does not beat random on Walker2d, so only Hopper is left to normalise by: no aggregate, and said why.
+    assert "Across tasks: none; the aggregate needs two or more tasks where ppo beats the random policy, to " \
+           "normalise by, and it has 1 (it does not on Walker2d-v5)." in doc
+    assert "| Hopper-v5 | ee_first_exp | 3 | 600.0 ± 100.0 | 1:500.0, 2:600.0, 3:700.0 |" in doc
+
+
+@pytest.mark.parametrize("gasil_on_walker, answer", [
+    (120.0, "yes"),  # every EE seed above every baseline seed
+    (2000.0, "no"),  # GASIL above both EE agents on Walker2d: P(EE > GASIL) = 0
+    (1000.0, "unclear"),  # GASIL level with ee_interval on Walker2d: P(ee_interval > GASIL) = 0.5
+])
+def test_claim_a_is_yes_no_or_unclear_by_its_rule(store, gasil_on_walker, answer):
+    ends = np.arange(1.0, 6.0)
+    for env in results.MAIN_TASKS:
+        for agent, level in [("ppo", 100), ("ppo_rnd", 110), ("ee_interval", 1000), ("ee_first_exp", 1100)]:
+            write_cell(store, env, agent, level + ends)
+        write_cell(store, env, "ppo_gasil", (gasil_on_walker if env == "Walker2d-v5" else 120) + ends)
+    records, _ = results.load_records(store)
+    assert results.claim_a(records)[0] == answer
+
+
+def test_probability_of_improvement_is_rliables_ties_half():
+    from rliable import metrics
+
+    generator = np.random.default_rng(0)
+    x, y = generator.integers(0, 4, size=(5, 3)).astype(float), generator.integers(0, 4, size=(7, 3)).astype(float)
+    assert plot.probability_of_improvement(x, y)[0] == pytest.approx(metrics.probability_of_improvement(x, y))
+    assert plot.probability_of_improvement(np.ones((2, 1)), np.ones((3, 1)))[0] == 0.5
+
+
+@pytest.mark.parametrize("bad, message", [("no store", "error: no such folder: "),
+                                          ("empty record", "seed1.json is not a record of scripts/records.py")])
+def test_bad_input_is_a_one_line_error(store, bad, message):
+    if bad == "no store":
+        store.rmdir()
+    else:
+        (store / "Hopper-v5" / "ppo").mkdir(parents=True)
+        (store / "Hopper-v5" / "ppo" / "seed1.json").write_text("{}")
+    made, doc = make_doc(store)
+    assert made.returncode == 1 and message in made.stderr and len(made.stderr.splitlines()) == 1 and not doc
