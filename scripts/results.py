@@ -12,8 +12,9 @@ there. --out then holds:
   on one commit of the code, issue 13, so more than one is said);
 - each grid's progress: runs done of its total, and the (task, agent) cells missing or short of seeds,
   with the seeds present;
-- the paper's Sec. 5.2 claims (issue 13), each answered yes, no or unclear by the rule stated beside it,
-  from the numbers present, and `pending (k of n runs)` until every run the claim needs is in;
+- the paper's Sec. 5.2 claims (issue 13), then those of its Figs. 4 and 5 (issue 14), each answered yes, no or
+  unclear by the rule stated beside it, from the numbers present, and `pending (k of n runs)` until every run
+  the claim needs is in;
 - each grid's figure and plot.py's tables; for the adaptive grid, also its probability of improvement
   over ee_first_exp and ee_interval task by task.
 """
@@ -59,6 +60,10 @@ SWIMMER, FAILING_TASKS = "Swimmer-v5", ["Ant-v5", "Humanoid-v5"]  # claims (b) a
 ORDER_TASKS = MAIN_TASKS + [SWIMMER]  # claim (d): where the paper's agents learn, so an order of finals means something
 EQUIVALENCE_MARGIN = 0.2  # claim (b): "about GASIL's level" is within 20% of GASIL's gain over the random policy
 RANDOM_STDS = 2  # claim (c): failing is ending below the random return + 2 of its episodes' stds
+# Issue 14's claims, on MAIN_TASKS: the Fig. 4 ablations in the paper's order, best first, and the Fig. 5 betas.
+ABLATIONS = ["ee_first_exp", "ee_random_exp", "ee_no_exp"]
+DIRECT = ["direct_b1", "direct_b2", "direct_b4", "direct_b8", "direct_b16"]  # beta 1 to 16, rising
+MAX_PAIRS_OUT_OF_ORDER = 1  # claim 14 (c): of the ten pairs of betas, how many may have the larger beta's mean above
 
 Records = dict[tuple[str, str, int], dict]  # (env, agent, seed) -> record
 
@@ -118,54 +123,67 @@ def improvement(records: Records, env: str, agent: str, baseline: str) -> tuple[
 
 
 def improvement_table(records: Records, tasks: list[str], agents: list[str], baselines: list[str]) -> tuple[list, list]:
-    """Each agent's P(agent > baseline) on each task, as (estimate, low, high) or None, and the table showing them."""
+    """Each agent's P(agent > baseline) on each task, as (estimate, low, high) or None, and the table showing them;
+    an agent is not compared with itself (— in the table, nothing in the list)."""
     lines = ["| task | agent | " + " | ".join(f"P(> {baseline})" for baseline in baselines) + " |",
              "|---|---|" + "---|" * len(baselines)]
     found = []
     for env in tasks:
         for agent in agents:
-            row = [improvement(records, env, agent, baseline) for baseline in baselines]
-            found += row
-            lines.append(f"| {env} | {agent} | " + " | ".join(with_ci(*p, 2) if p else "no runs" for p in row) + " |")
+            row = [improvement(records, env, agent, baseline) if baseline != agent else "—" for baseline in baselines]
+            found += [p for p in row if p != "—"]
+            lines.append(f"| {env} | {agent} | " + " | ".join(p if p == "—" else with_ci(*p, 2) if p else "no runs"
+                                                              for p in row) + " |")
     return found, lines
+
+
+def above_half(found: list[tuple[float, float, float]]) -> str:
+    """yes if every P(A > B) has a 95% CI above 0.5, no if any has one below 0.5, else unclear (each with a CI)."""
+    return ("yes" if all(low > 0.5 for _, low, _ in found) else
+            "no" if any(high < 0.5 for _, _, high in found) else "unclear")
 
 
 def claim_a(records: Records) -> tuple[str, str, list[str]]:
     found, table = improvement_table(records, MAIN_TASKS, EE_AGENTS, BASELINES)
-    answer = pending(records, EE_AGENTS + BASELINES, MAIN_TASKS)
-    if not answer:  # every comparison has 5 seeds a side, so a CI
-        answer = ("yes" if all(low > 0.5 for _, low, _ in found) else
-                  "no" if any(high < 0.5 for _, _, high in found) else "unclear")
+    answer = pending(records, EE_AGENTS + BASELINES, MAIN_TASKS) or above_half(found)  # pending, else all have CIs
     rule = ("yes if, on each of Hopper, Walker2d and HalfCheetah, both EE agents' P(EE > baseline) over each of "
             "ppo, ppo_rnd and ppo_gasil has a 95% CI above 0.5; no if any has a CI below 0.5; else unclear.")
     return answer, rule, table
 
 
-def claim_b(records: Records, randoms: dict[str, float]) -> tuple[str, str, list[str]]:
-    rule = (f"yes if, for both EE agents, the Welch 95% CI of mean final return (EE) - (ppo_gasil) on Swimmer lies "
-            f"within the margin, ±{EQUIVALENCE_MARGIN:.0%} of ppo_gasil's gain over the random policy; no if either "
-            f"lies wholly outside it (a clear gap); else unclear.")
-    answer = pending(records, EE_AGENTS + ["ppo_gasil"], [SWIMMER])
-    gasil = finals(records, SWIMMER, "ppo_gasil")
-    if len(gasil) < 2:  # Welch's interval needs two seeds a side
-        return answer, rule, [f"- ppo_gasil on Swimmer: {len(gasil)} seeds, too few for Welch's interval"]
-    margin = EQUIVALENCE_MARGIN * abs(gasil.mean() - randoms[SWIMMER])
-    lines = [f"- margin ±{margin:.1f}: {EQUIVALENCE_MARGIN:.0%} of |ppo_gasil's mean final return {gasil.mean():.1f} "
-             f"- random's {randoms[SWIMMER]:.1f}|"]
-    within, outside = [], []
-    for agent in EE_AGENTS:
-        ee = finals(records, SWIMMER, agent)
-        if len(ee) < 2:
-            lines.append(f"- {agent} - ppo_gasil: {len(ee)} seeds of {agent}, too few for Welch's interval")
+def equivalence(records: Records, randoms: dict[str, float], agents: list[str], tasks: list[str], who: str,
+                where: str) -> tuple[str, str, list[str]]:
+    """Is each agent about ppo_gasil's level on each task: the Welch 95% CI of the difference of mean final returns
+    within ±EQUIVALENCE_MARGIN of ppo_gasil's gain over the random policy there? (answer, rule, evidence)"""
+    rule = (f"yes if, {who}, the Welch 95% CI of mean final return (agent) - (ppo_gasil) {where} lies within the "
+            f"margin, ±{EQUIVALENCE_MARGIN:.0%} of ppo_gasil's gain over the random policy there; no if any lies "
+            f"wholly outside it (a clear gap); else unclear.")
+    answer, lines, within, outside = pending(records, agents + ["ppo_gasil"], tasks), [], [], []
+    for env in tasks:
+        gasil = finals(records, env, "ppo_gasil")
+        if len(gasil) < 2:  # Welch's interval needs two seeds a side
+            lines.append(f"- {env}: ppo_gasil has {len(gasil)} seeds, too few for Welch's interval")
             continue
-        diff, low, high, p = parity.welch(ee, gasil)
-        within.append(-margin <= low and high <= margin)
-        outside.append(low > margin or high < -margin)
-        lines.append(f"- {agent} - ppo_gasil: mean final return {diff:+.1f}, Welch 95% CI [{low:+.1f}, {high:+.1f}], "
-                     f"p = {p:.2f} ({len(ee)} vs {len(gasil)} seeds)")
+        margin = EQUIVALENCE_MARGIN * abs(gasil.mean() - randoms[env])
+        lines.append(f"- {env}: margin ±{margin:.1f}: {EQUIVALENCE_MARGIN:.0%} of |ppo_gasil's mean final return "
+                     f"{gasil.mean():.1f} - random's {randoms[env]:.1f}|")
+        for agent in agents:
+            ends = finals(records, env, agent)
+            if len(ends) < 2:
+                lines.append(f"  - {agent} - ppo_gasil: {len(ends)} seeds of {agent}, too few for Welch's interval")
+                continue
+            diff, low, high, p = parity.welch(ends, gasil)
+            within.append(-margin <= low and high <= margin)
+            outside.append(low > margin or high < -margin)
+            lines.append(f"  - {agent} - ppo_gasil: mean final return {diff:+.1f}, Welch 95% CI [{low:+.1f}, "
+                         f"{high:+.1f}], p = {p:.2f} ({len(ends)} vs {len(gasil)} seeds)")
     if not answer:
         answer = "yes" if all(within) else "no" if any(outside) else "unclear"
     return answer, rule, lines
+
+
+def claim_b(records: Records, randoms: dict[str, float]) -> tuple[str, str, list[str]]:
+    return equivalence(records, randoms, EE_AGENTS, [SWIMMER], "for both EE agents", "on Swimmer")
 
 
 def claim_c(records: Records, randoms: dict[str, float], stds: dict[str, float]) -> tuple[str, str, list[str]]:
@@ -214,21 +232,82 @@ def claim_d(records: Records) -> tuple[str, str, list[str]]:
     return answer, rule, table
 
 
+def ablation_claim_a(records: Records) -> tuple[str, str, list[str]]:
+    found, table = improvement_table(records, MAIN_TASKS, ABLATIONS[:-1], ABLATIONS[1:])
+    answer = pending(records, ABLATIONS, MAIN_TASKS) or above_half(found)
+    rule = ("yes if, on each of Hopper, Walker2d and HalfCheetah, P(ee_first_exp > ee_random_exp), "
+            "P(ee_random_exp > ee_no_exp) and P(ee_first_exp > ee_no_exp) all have 95% CIs above 0.5; no if any "
+            "has a CI below 0.5; else unclear.")
+    return answer, rule, table
+
+
+def direct_claim_b(records: Records, randoms: dict[str, float]) -> tuple[str, str, list[str]]:
+    return equivalence(records, randoms, ["direct_b1"], MAIN_TASKS, "for direct_b1",
+                       "on each of Hopper, Walker2d and HalfCheetah")
+
+
+def direct_claim_c(records: Records) -> tuple[str, str, list[str]]:
+    found, table = improvement_table(records, MAIN_TASKS, [DIRECT[0]], [DIRECT[-1]])
+    lines, out_of_order = [], []
+    for env in MAIN_TASKS:
+        ends = [finals(records, env, agent) for agent in DIRECT]
+        means = [cell.mean() if len(cell) else None for cell in ends]
+        cells = "; ".join(f"{agent} {mean:.1f}" if mean is not None else f"{agent} no runs"
+                          for agent, mean in zip(DIRECT, means))
+        if None in means:
+            lines.append(f"- {env}: mean final return {cells}")
+            continue
+        pairs = [(i, j) for i in range(len(DIRECT)) for j in range(i + 1, len(DIRECT))]
+        out_of_order.append(sum(means[j] > means[i] for i, j in pairs))
+        lines.append(f"- {env}: mean final return {cells}; pairs of betas with the larger beta's mean above: "
+                     f"{out_of_order[-1]} of {len(pairs)}")
+    answer = pending(records, DIRECT, MAIN_TASKS)
+    if not answer:
+        ends_apart = above_half(found)
+        answer = ("yes" if ends_apart == "yes" and max(out_of_order) <= MAX_PAIRS_OUT_OF_ORDER else
+                  "no" if ends_apart == "no" else "unclear")
+    rule = ("yes if, on each of Hopper, Walker2d and HalfCheetah, P(direct_b1 > direct_b16) has a 95% CI above 0.5 "
+            f"and the five means fall as beta rises (1, 2, 4, 8, 16) but for at most {MAX_PAIRS_OUT_OF_ORDER} of the "
+            "ten pairs of betas, where the larger beta's mean is above the smaller's; no if on any task "
+            "P(direct_b1 > direct_b16) has a CI below 0.5 (direct_b16 clearly above direct_b1); else unclear.")
+    return answer, rule, [*lines, "", *table]
+
+
+def direct_claim_d(records: Records) -> tuple[str, str, list[str]]:
+    found, table = improvement_table(records, MAIN_TASKS, ["ee_first_exp"], DIRECT)
+    answer = pending(records, ["ee_first_exp"] + DIRECT, MAIN_TASKS) or above_half(found)
+    rule = ("yes if, on each of Hopper, Walker2d and HalfCheetah, P(ee_first_exp > direct_bX) has a 95% CI above 0.5 "
+            "for every beta X in 1, 2, 4, 8, 16; no if any has a CI below 0.5; else unclear.")
+    return answer, rule, table
+
+
+def claim_section(title: str, intro: str, answered: list[tuple[str, tuple[str, str, list[str]]]]) -> list[str]:
+    """A heading and its paragraph, then each claim's heading, answer, rule and evidence."""
+    lines = [f"## {title}", "", intro]
+    for heading, (answer, rule, evidence) in answered:
+        lines += ["", f"### {heading}", "", f"Answer: **{answer}**.", "", f"Rule: {rule}", "", *evidence]
+    return lines
+
+
 def claims(records: Records, randoms: dict[str, float], stds: dict[str, float]) -> list[str]:
-    lines = ["## Claims (paper Sec. 5.2)", "",
-             "Each answer follows the rule stated with it, from the records above; it is `pending (k of n runs)` "
+    intro = ("Each answer follows the rule stated with it, from the records above; it is `pending (k of n runs)` "
              "until every run the claim needs (its agents × tasks × seeds 1-5) is in, though its evidence shows what "
              "is in. P(A > B) is the probability of improvement on the task: the chance that a seed of A ends above "
              "a seed of B (ties half), with its 95% stratified-bootstrap CI (rliable, 2,000 resamples) where each "
-             "has 5 seeds."]
-    for heading, (answer, rule, evidence) in [
-            ("(a) EE beats PPO, PPO+RND and PPO+GASIL on Walker2d, Hopper and HalfCheetah", claim_a(records)),
-            ("(b) EE is about GASIL's level on Swimmer", claim_b(records, randoms)),
-            ("(c) Every agent fails on Ant and Humanoid", claim_c(records, randoms, stds)),
-            ("(d) EE_interval drops in its exploration stage, and EE_first_exp ends at or above EE_interval",
-             claim_d(records))]:
-        lines += ["", f"### {heading}", "", f"Answer: **{answer}**.", "", f"Rule: {rule}", "", *evidence]
-    return lines
+             "has 5 seeds.")
+    sec_5_2 = [("(a) EE beats PPO, PPO+RND and PPO+GASIL on Walker2d, Hopper and HalfCheetah", claim_a(records)),
+               ("(b) EE is about GASIL's level on Swimmer", claim_b(records, randoms)),
+               ("(c) Every agent fails on Ant and Humanoid", claim_c(records, randoms, stds)),
+               ("(d) EE_interval drops in its exploration stage, and EE_first_exp ends at or above EE_interval",
+                claim_d(records))]
+    figs_4_5 = [("(a) EE_first_exp beats random exploration, which beats none (Fig. 4)", ablation_claim_a(records)),
+                ("(b) Direct mixing with beta = 1 is about GASIL's level (Fig. 5)", direct_claim_b(records, randoms)),
+                ("(c) The larger beta, the worse direct mixing gets (Fig. 5)", direct_claim_c(records)),
+                ("(d) Every direct variant is below EE_first_exp (Figs. 3 and 5)", direct_claim_d(records))]
+    return [*claim_section("Claims (paper Sec. 5.2, issue 13)", intro, sec_5_2), "",
+            *claim_section("Claims of Figs. 4 and 5 (paper Secs. 5.3-5.4, issue 14)",
+                           "As above, on Hopper, Walker2d and HalfCheetah; ee_first_exp and ppo_gasil are the "
+                           "Fig. 3 grid's runs, not run again.", figs_4_5)]
 
 
 def provenance(records: Records) -> list[str]:

@@ -42,9 +42,25 @@ def make_doc(store):
     return made, out.read_text(encoding="utf-8") if out.exists() else ""
 
 
-def claim(doc, letter):
-    """The text of a claim's section, from its heading to the next."""
-    return doc.split(f"### ({letter})")[1].split("\n### ")[0].split("\n## ")[0]
+def claim(doc, letter, issue=13):
+    """The text of one of an issue's claims (13: Sec. 5.2's; 14: Figs. 4 and 5's), from its heading to the next."""
+    section = doc.split({13: "\n## Claims (paper Sec. 5.2, issue 13)\n", 14: "\n## Claims of Figs. 4 and 5"}[issue])[1]
+    return section.split(f"\n### ({letter})")[1].split("\n### ")[0].split("\n## ")[0]
+
+
+# Figs. 4 and 5 where the paper is right, on each main task: ee_first_exp > ee_random_exp > ee_no_exp; direct_b1 at
+# GASIL's level; direct worse as beta rises but for one pair (beta 16 a little above beta 8); all direct below EE.
+FIGS_4_5 = {"ee_first_exp": 1100, "ee_random_exp": 800, "ee_no_exp": 500, "ppo_gasil": 120, "direct_b1": 120,
+            "direct_b2": 110, "direct_b4": 100, "direct_b8": 80, "direct_b16": 90}
+
+
+def write_figs_4_5(store, changes=None):
+    """Issue 14's cells on the main tasks, at FIGS_4_5's levels + seeds 1-5's spread of one; changes maps
+    (env, agent) to another level, or to a list of final returns (fewer seeds)."""
+    for env in results.MAIN_TASKS:
+        for agent, level in FIGS_4_5.items():
+            change = (changes or {}).get((env, agent), level)
+            write_cell(store, env, agent, change if isinstance(change, list) else change + np.arange(1.0, 6.0))
 
 
 def test_a_complete_fig3_grid_where_ee_clearly_wins_answers_the_claims_by_their_rules(store):
@@ -65,7 +81,8 @@ def test_a_complete_fig3_grid_where_ee_clearly_wins_answers_the_claims_by_their_
     assert "Answer: **yes**." in claim(doc, "a")
     assert "| Hopper-v5 | ee_interval | 1.00 [1.00, 1.00] | 1.00 [1.00, 1.00] | 1.00 [1.00, 1.00] |" in claim(doc, "a")
     assert "Answer: **yes**." in claim(doc, "b")  # equal levels: Welch's CI +-2.8, within 20% of 52.5
-    assert "- margin ±10.5: 20% of |ppo_gasil's mean final return 53.0 - random's 0.5|" in claim(doc, "b")
+    assert "- Swimmer-v5: margin ±10.5: 20% of |ppo_gasil's mean final return 53.0 - random's 0.5|" in claim(doc, "b")
+    assert "  - ee_first_exp - ppo_gasil: mean final return +0.0, Welch 95% CI [" in claim(doc, "b")
     assert "Answer: **yes**." in claim(doc, "c")
     assert "- Ant-v5: fails below 136.0 (random -64.0 + 2 × 100.0)" in claim(doc, "c")
     # (d): ee_first_exp above ee_interval on Hopper, Walker2d and HalfCheetah, equal on Swimmer (0.5), but the
@@ -114,6 +131,11 @@ def test_a_partial_store_says_what_is_missing_and_claims_are_pending(store):
     assert "Answer: **pending (0 of 15 runs)**." in claim(doc, "b")
     assert "Answer: **pending (0 of 50 runs)**." in claim(doc, "c")
     assert "Answer: **pending (3 of 40 runs)**." in claim(doc, "d")
+    for letter, runs in zip("abcd", ["3 of 45", "0 of 30", "0 of 75", "3 of 90"]):
+        assert f"Answer: **pending ({runs} runs)**." in claim(doc, letter, issue=14)
+    assert "- Hopper-v5: ppo_gasil has 0 seeds, too few for Welch's interval" in claim(doc, "b", issue=14)
+    assert "| Hopper-v5 | ee_first_exp | no runs | no runs |\n| Hopper-v5 | ee_random_exp | — | no runs |" \
+        in claim(doc, "a", issue=14)
     assert doc.split("## Fig. 5: direct mixing, beta 1 to 16 (issue 14)\n\n")[1].startswith("No runs yet.")
     # PPO does not beat random on Walker2d, so only Hopper is left to normalise by: no aggregate, and said why.
     assert "Across tasks: none; the aggregate needs two or more tasks where ppo beats the random policy, to " \
@@ -134,6 +156,56 @@ def test_claim_a_is_yes_no_or_unclear_by_its_rule(store, gasil_on_walker, answer
         write_cell(store, env, "ppo_gasil", (gasil_on_walker if env == "Walker2d-v5" else 120) + ends)
     records, _ = results.load_records(store)
     assert results.claim_a(records)[0] == answer
+
+
+def test_a_complete_figs_4_5_store_where_the_paper_is_right_answers_yes_to_issue_14s_claims(store):
+    write_figs_4_5(store)
+    made, doc = make_doc(store)
+    assert made.returncode == 0, made.stderr
+    assert "- **Fig. 4: the exploration-stage ablations (issue 14)**: 45 of 45 runs, complete." in doc
+    assert "- **Fig. 5: direct mixing, beta 1 to 16 (issue 14)**: 90 of 90 runs, complete." in doc
+    assert doc.index("\n## Claims (paper Sec. 5.2, issue 13)") < doc.index("\n## Claims of Figs. 4 and 5") \
+        < doc.index("\n## Fig. 3: ")
+    for letter in "abcd":
+        assert "Answer: **yes**." in claim(doc, letter, issue=14), claim(doc, letter, issue=14)
+    assert "| Walker2d-v5 | ee_first_exp | 1.00 [1.00, 1.00] | 1.00 [1.00, 1.00] |" in claim(doc, "a", issue=14)
+    assert "| Walker2d-v5 | ee_random_exp | — | 1.00 [1.00, 1.00] |" in claim(doc, "a", issue=14)
+    assert "- HalfCheetah-v5: margin ±82.6: 20% of |ppo_gasil's mean final return 123.0 - random's -290.0|" \
+        in claim(doc, "b", issue=14)
+    assert "- Hopper-v5: mean final return direct_b1 123.0; direct_b2 113.0; direct_b4 103.0; direct_b8 83.0; " \
+           "direct_b16 93.0; pairs of betas with the larger beta's mean above: 1 of 10" in claim(doc, "c", issue=14)
+    assert "| Hopper-v5 | ee_first_exp | " + " | ".join(["1.00 [1.00, 1.00]"] * 5) + " |" in claim(doc, "d", issue=14)
+    assert "Answer: **pending (30 of 75 runs)**." in claim(doc, "a")  # issue 13's: only ee_first_exp, ppo_gasil in
+
+
+@pytest.mark.parametrize("changes, answers", [
+    ({("Hopper-v5", "ee_no_exp"): 900}, "no yes yes yes"),  # no exp beats random exp on one task
+    ({("Walker2d-v5", "ee_random_exp"): 1100}, "unclear yes yes yes"),  # random exp level with EE_first_exp
+    ({("Hopper-v5", "direct_b1"): 300}, "yes no yes yes"),  # beta 1 far above GASIL on one task
+    ({("Hopper-v5", "direct_b1"): 60}, "yes no no yes"),  # ... or far below, and below beta 16
+    ({("HalfCheetah-v5", "direct_b2"): 95}, "yes yes unclear yes"),  # two pairs out of order: b2 below b4 and b16
+    ({("Walker2d-v5", "direct_b16"): 1200}, "yes yes no no"),  # beta 16 above beta 1 and above EE_first_exp
+    ({("Walker2d-v5", "direct_b4"): 1100}, "yes yes unclear unclear"),  # beta 4 level with EE_first_exp
+])
+def test_issue_14s_claims_are_yes_no_or_unclear_by_their_rules(store, changes, answers):
+    write_figs_4_5(store, changes)
+    records, _ = results.load_records(store)
+    got = [results.ablation_claim_a(records), results.direct_claim_b(records, {env: RANDOM[env][0] for env in RANDOM}),
+           results.direct_claim_c(records), results.direct_claim_d(records)]
+    assert [answer for answer, _, _ in got] == answers.split()
+
+
+def test_issue_14s_claims_are_pending_until_their_own_cells_are_in(store):
+    write_figs_4_5(store, {("Hopper-v5", "ee_no_exp"): [], ("HalfCheetah-v5", "direct_b16"): [90.0, 91.0, 92.0]})
+    records, _ = results.load_records(store)
+    assert results.ablation_claim_a(records)[0] == "pending (40 of 45 runs)"
+    assert results.direct_claim_b(records, {env: RANDOM[env][0] for env in RANDOM})[0] == "yes"  # its cells are in
+    answer, _, evidence = results.direct_claim_c(records)
+    assert answer == "pending (73 of 75 runs)"
+    assert "| HalfCheetah-v5 | direct_b1 | 1.00 (no CI: <5 seeds) |" in evidence
+    assert "- HalfCheetah-v5: mean final return direct_b1 123.0; direct_b2 113.0; direct_b4 103.0; direct_b8 83.0; " \
+           "direct_b16 91.0; pairs of betas with the larger beta's mean above: 1 of 10" in evidence
+    assert results.direct_claim_d(records)[0] == "pending (88 of 90 runs)"
 
 
 def test_probability_of_improvement_is_rliables_ties_half():
