@@ -144,11 +144,15 @@ def test_the_console_says_what_each_stage_rewards(tmp_path, monkeypatch, capsys)
 def adaptive_run(updates, stall_window=100):
     """Feed AdaptiveNu one seed's (step, buffer returns, ended episode returns) per rollout; nu after each."""
     schedule = ee_ppo.AdaptiveNu(1, stall_window)
+    return schedule, feed(schedule, updates)
+
+
+def feed(schedule, updates):
     nus = []
     for step, held, ended in updates:
         schedule.update(step, [held], [ended])
         nus.append(schedule.nu[0])
-    return schedule, nus
+    return nus
 
 
 def test_adaptive_explores_while_the_buffers_best_rises_and_imitates_once_it_stalls():
@@ -184,11 +188,7 @@ def test_adaptive_state_round_trips_and_gives_the_same_decisions():
     first, _ = adaptive_run(updates[:33])
     resumed = ee_ppo.AdaptiveNu(1, 100)
     resumed.load_state_dicts([first.state_dict(0)])
-    rest = []
-    for step, held, ended in updates[33:]:
-        resumed.update(step, [held], [ended])
-        rest.append(resumed.nu[0])
-    assert rest == whole_nus[33:] and 0.0 in whole_nus and whole_nus.count(1.0) > 1
+    assert feed(resumed, updates[33:]) == whole_nus[33:] and 0.0 in whole_nus and whole_nus.count(1.0) > 1
 
 
 @pytest.mark.parametrize("mode", ["rnd", "none", "random"])

@@ -11,13 +11,14 @@ from conftest import SMOKE_FLAGS, run_main
 
 
 def spy(monkeypatch, owner, name, record):
-    """Replace owner.name by a wrapper that appends (copies of its args, its result) to record."""
+    """Replace owner.name by a wrapper that appends (copies of its args, its result as returned) to record:
+    copies, as the caller may change the arrays in place afterwards."""
     real = getattr(owner, name)
 
     def wrapper(*args):
         copies = tuple(arg.copy() if isinstance(arg, np.ndarray) else arg for arg in args)
         result = real(*args)
-        record.append((copies, result))
+        record.append((copies, result.copy() if isinstance(result, np.ndarray) else result))
         return result
 
     monkeypatch.setattr(owner, name, wrapper)
@@ -90,14 +91,7 @@ def test_a_truncated_episodes_value_target_bootstraps_from_its_final_observation
     # normalised to the clip, 10: its gamma * V is 9.9, where V of any observation the agent saw is 0.
     monkeypatch.setattr(ppo.Agent, "get_value", lambda self, obs: obs[..., 0].clone())
     scaled, reached = [], []
-    real_scale = ppo.ReturnScaler.__call__
-
-    def record_scaler(self, rewards, terminations):
-        result = real_scale(self, rewards, terminations)
-        scaled.append(result.copy())
-        return result
-
-    monkeypatch.setattr(ppo.ReturnScaler, "__call__", record_scaler)
+    spy(monkeypatch, ppo.ReturnScaler, "__call__", scaled)
     spy(monkeypatch, ppo, "compute_advantages", reached)
     run_main("ppo", ["--env", "TruncatedCounter-v0", "--total-timesteps", "128", "--num-steps", "64",
                      "--num-minibatches", "4", "--update-epochs", "1", "--episodic" if episodic else "--no-episodic"],
@@ -105,7 +99,7 @@ def test_a_truncated_episodes_value_target_bootstraps_from_its_final_observation
 
     assert len(reached) == len(scaled) == 2
     for iteration, ((rewards, _, _, dones, *_), _) in enumerate(reached):
-        scaled_reward = scaled[iteration]
+        scaled_reward = scaled[iteration][1]
         run_steps = 64 * iteration + np.arange(1, 65)  # the run's step count after each of the rollout's steps
         truncated = (run_steps % TRUNCATION == 0).reshape(64, 1, 1)
         np.testing.assert_array_equal(dones, truncated)
