@@ -32,7 +32,8 @@ Each CleanRL (env, seed) is one subprocess in OUT/cleanrl_ppo/{env}/seed{S}/; ea
 env) is one subprocess that trains all the seeds side by side (--num-seeds), in
 OUT/{variant}/{env}/seeds{A-B}/. Each has its console log; a run that exits 0 leaves a `done` file
 there and a restarted call skips it; one of ours that was stopped goes on from its checkpoint (--resume), a
-stopped CleanRL run starts again. `table` reads every finished run's `charts/episodic_return` (runs
+stopped CleanRL run starts again. SIGTERM or SIGUSR1 to `run` goes on to the runs going (ours write
+their checkpoint) and starts no more. `table` reads every finished run's `charts/episodic_return` (runs
 without their `done` file are left out), takes each seed's final return (the mean over the episodes
 that end in its last 10% of steps, as scripts/plot.py does; or the compact records of them that
 scripts/records.py makes), and tabulates per (task, variant) the
@@ -45,7 +46,9 @@ import argparse
 import importlib
 import os
 import runpy
+import signal
 import subprocess
+import threading
 import sys
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -56,6 +59,8 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 VARIANTS = ("ppo", "ppo_cut_sum", "ppo_never_cut", "ppo_clip10", "ppo_per_step_stats", "ppo_torch_sampling")
 CLEANRL = "cleanrl_ppo"
+RUNNING: set[subprocess.Popen] = set()  # the runs going now, to pass a stop signal on to
+STOPPING = threading.Event()  # set by a stop signal: no new run starts
 
 
 def patch_ppo(variant: str):
@@ -156,6 +161,8 @@ def job_commands(args) -> list[tuple[Path, list[str]]]:
 def run_job(job_dir: Path, command: list[str]) -> str:
     if (job_dir / "done").exists():
         return f"skip  {job_dir}"
+    if STOPPING.is_set():
+        return f"stop  {job_dir} (not started: the benchmark was stopped)"
     job_dir.mkdir(parents=True, exist_ok=True)
     checkpoint = next((job_dir / "runs").glob("*/checkpoint.pt"), None)
     if checkpoint and "_ours" in command:  # one of ours was stopped: it goes on from its checkpoint
@@ -164,12 +171,25 @@ def run_job(job_dir: Path, command: list[str]) -> str:
         for stale in (job_dir / "runs").glob("*"):
             stale.rename(job_dir / f"incomplete_{stale.name}")
     with open(job_dir / "log.txt", "a") as log:
-        code = subprocess.run(command, cwd=job_dir, stdout=log, stderr=subprocess.STDOUT,
-                              env={**os.environ, "OMP_NUM_THREADS": "1"}).returncode
+        process = subprocess.Popen(command, cwd=job_dir, stdout=log, stderr=subprocess.STDOUT,
+                                   env={**os.environ, "OMP_NUM_THREADS": "1"})
+        RUNNING.add(process)
+        if STOPPING.is_set():  # the signal came while this one was starting
+            process.terminate()
+        code = process.wait()
+        RUNNING.discard(process)
     if code == 0:
         (job_dir / "done").touch()
         return f"done  {job_dir}"
     return f"FAIL  {job_dir} (exit {code}, see log.txt)"
+
+
+def pass_stop_signal(number, frame) -> None:
+    """SIGTERM or SIGUSR1 to the benchmark goes on to every run going (so one of ours writes its checkpoint
+    and a later call resumes it), and no further run starts."""
+    STOPPING.set()
+    for process in list(RUNNING):
+        process.send_signal(number)
 
 
 def welch(a: np.ndarray, b: np.ndarray) -> tuple[float, float, float, float]:
@@ -295,11 +315,13 @@ def main() -> None:
     if args.seeds != list(range(args.seeds[0], args.seeds[0] + len(args.seeds))):
         parser.error(f"--seeds must be consecutive (our runs train them side by side), got {args.seeds}")
     jobs = job_commands(args)
+    for stop in (signal.SIGTERM, signal.SIGUSR1):  # passed on: ours checkpoint and stop, CleanRL's just stop
+        signal.signal(stop, pass_stop_signal)
     with ThreadPoolExecutor(args.workers) as pool:
         for line in pool.map(lambda job: run_job(*job), jobs):
             print(line, flush=True)
     failed = sum(not (job_dir / "done").exists() for job_dir, _ in jobs)
-    print(f"parity: {len(jobs)} runs, {len(jobs) - failed} done, {failed} failed")
+    print(f"parity: {len(jobs)} runs, {len(jobs) - failed} done, {failed} {'stopped' if STOPPING.is_set() else 'failed'}")
     sys.exit(1 if failed else 0)
 
 

@@ -3,8 +3,10 @@
 import csv
 import json
 import os
+import signal
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
@@ -505,3 +507,29 @@ def test_parity_table_compares_each_variant_with_cleanrl_over_finished_runs_only
     assert "| 3 | 320.0 ± 20.0 | 1: 300, 2: 320, 3: 340 |  |" in rows["cleanrl_ppo"]
     assert "+10.0 [-35.3, +55.3], p = 0.57" in rows["ppo"]  # Welch, df 4: t = 0.61, no detectable difference
     assert "-115.0 [-161.1, -68.9], p = 0.01" in rows["ppo_cut_sum"]  # df ~2.2: a clear gap
+
+
+SLOW_CLEANRL = '''
+import pathlib, signal, sys, time
+signal.signal(signal.SIGTERM, lambda number, frame: (pathlib.Path("got_sigterm").touch(), sys.exit(3)))
+pathlib.Path("started").touch()
+time.sleep(60)
+'''
+
+
+def test_parity_run_passes_a_stop_signal_on_to_the_run_going_and_starts_no_more(tmp_path):
+    script = tmp_path / "ppo_continuous_action.py"
+    script.write_text(SLOW_CLEANRL)
+    out = tmp_path / "out"
+    benchmark = subprocess.Popen([sys.executable, str(REPO / "scripts" / "parity.py"), "run", "--cleanrl", str(script),
+                                  "--variants", "--envs", "Hopper-v5", "--seeds", "1", "2", "--workers", "1",
+                                  "--out", str(out)], stdout=subprocess.PIPE, text=True)
+    first, second = out / "cleanrl_ppo" / "Hopper-v5" / "seed1", out / "cleanrl_ppo" / "Hopper-v5" / "seed2"
+    deadline = time.monotonic() + 60
+    while not (first / "started").exists() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    benchmark.send_signal(signal.SIGTERM)
+    stdout, _ = benchmark.communicate(timeout=60)
+    assert (first / "got_sigterm").exists()  # the run going got the signal (ours would write their checkpoint)
+    assert not second.exists()  # and the next one never started
+    assert benchmark.returncode == 1 and "0 done, 2 stopped" in stdout, stdout
