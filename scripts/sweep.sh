@@ -7,7 +7,11 @@
 #   scripts/sweep.sh ... --slurm [--submit]   # write (and submit) one job array, a task per run
 #   scripts/sweep.sh ... --slurm --slurm-opts "--partition cpu --mem=4G" --workers 20   # at most 20 at once
 #   scripts/sweep.sh ... --seeds "1 2 3 4 5" --seeds-per-process 5   # one process per (agent, env)
+#   scripts/sweep.sh --plan scripts/campaign.plan --seeds "1 2 3 4 5" ...  # (env, agents) lines, in order
 #
+# --plan FILE takes the place of --agents and --envs: each line `ENV AGENT [AGENT ...]` (blank lines and
+# `#` comments aside) adds those runs, in the file's order, so that a campaign of several grids runs as
+# one queue (no core waits for a grid's last run before the next grid starts).
 # Everything after `--` goes to every run. With --seeds-per-process N, consecutive seeds that are not
 # done yet go N at a time into one process (`--seed FIRST --num-seeds COUNT`), which trains them side
 # by side; a run's KEY is then agent__env__FIRST-LAST. Each run logs its console to OUT/logs/KEY.log and
@@ -50,12 +54,13 @@ SLURM_TIME_DEFAULT="24:00:00"  # a task's limit unless --slurm-opts gives --time
 PYTHON="${PYTHON:-python}"
 die() { echo "sweep.sh: error: $*" >&2; exit 2; }
 
-agents="" envs="" seeds="" workers=1 workers_given=0 per_process=1 out="" results="" task_commands="" dry_run=0 slurm=0 submit=0 slurm_opts="" task=""
+agents="" envs="" plan="" seeds="" workers=1 workers_given=0 per_process=1 out="" results="" task_commands="" dry_run=0 slurm=0 submit=0 slurm_opts="" task=""
 extra=()
 while (($#)); do
     case "$1" in
         --agents) agents="${2-}"; shift 2 ;;
         --envs) envs="${2-}"; shift 2 ;;
+        --plan) plan="${2-}"; shift 2 ;;
         --seeds) seeds="${2-}"; shift 2 ;;
         --workers) workers="${2-}" workers_given=1; shift 2 ;;
         --seeds-per-process) per_process="${2-}"; shift 2 ;;
@@ -135,10 +140,29 @@ if [[ -n "$task" ]]; then  # one task of a SLURM array (or run by hand): line $t
     exit $?
 fi
 
-[[ -n "$agents" && -n "$envs" && -n "$seeds" ]] || die "--agents, --envs and --seeds are required"
+# The (env, agent) pairs, in the order they run: the plan's lines, or envs x agents.
+pairs=()
+if [[ -n "$plan" ]]; then
+    [[ -z "$agents$envs" ]] || die "--plan takes the place of --agents and --envs: give one or the other"
+    [[ -f "$plan" ]] || die "--plan: no such file '$plan'"
+    number=0
+    while read -r line; do
+        number=$((number + 1)) line="${line%%#*}"
+        read -r -a words <<< "$line"
+        ((${#words[@]})) || continue
+        ((${#words[@]} > 1)) || die "$plan:$number: a line is 'ENV AGENT [AGENT ...]', got '${words[0]}' alone"
+        for agent in "${words[@]:1}"; do pairs+=("${words[0]} $agent"); done
+    done < "$plan"
+    ((${#pairs[@]})) || die "--plan: '$plan' lists no runs"
+else
+    [[ -n "$agents" && -n "$envs" ]] || die "--agents and --envs (or --plan) are required"
+    for env in $envs; do for agent in $agents; do pairs+=("$env $agent"); done; done
+fi
+[[ -n "$seeds" ]] || die "--seeds is required"
 [[ "$workers" =~ ^[1-9][0-9]*$ ]] || die "--workers must be a positive integer, got '$workers'"
 [[ "$per_process" =~ ^[1-9][0-9]*$ ]] || die "--seeds-per-process must be a positive integer, got '$per_process'"
-for agent in $agents; do
+for pair in "${pairs[@]}"; do
+    agent="${pair#* }"
     [[ -n "${AGENT[$agent]+x}" ]] || die "unknown agent '$agent' (choose from: ${AGENT_NAMES[*]})"
 done
 for seed in $seeds; do [[ "$seed" =~ ^[0-9]+$ ]] || die "seeds must be integers, got '$seed'"; done
@@ -151,20 +175,18 @@ add_run() {  # agent env first count
         "$num_seeds" "$1" "$out/runs/$key" "$( ((${#extra[@]})) && printf ' %q' "${extra[@]}")" >> "$commands"
 }
 : > "$commands"
-for env in $envs; do
-    for agent in $agents; do
-        first="" count=0
-        for seed in $(printf '%s\n' $seeds | sort -n -u); do
-            if seed_done "$out/logs/${agent}__${env}__$seed.done"; then echo "skip  ${agent}__${env}__$seed (done)"; continue; fi
-            if [[ -n "$first" ]] && ((seed == first + count && count < per_process)); then
-                count=$((count + 1))
-            else
-                [[ -n "$first" ]] && add_run "$agent" "$env" "$first" "$count"
-                first=$seed count=1
-            fi
-        done
-        [[ -n "$first" ]] && add_run "$agent" "$env" "$first" "$count"
+for pair in "${pairs[@]}"; do
+    env="${pair%% *}" agent="${pair#* }" first="" count=0
+    for seed in $(printf '%s\n' $seeds | sort -n -u); do
+        if seed_done "$out/logs/${agent}__${env}__$seed.done"; then echo "skip  ${agent}__${env}__$seed (done)"; continue; fi
+        if [[ -n "$first" ]] && ((seed == first + count && count < per_process)); then
+            count=$((count + 1))
+        else
+            [[ -n "$first" ]] && add_run "$agent" "$env" "$first" "$count"
+            first=$seed count=1
+        fi
     done
+    [[ -n "$first" ]] && add_run "$agent" "$env" "$first" "$count"
 done
 total=$(wc -l < "$commands")
 

@@ -227,3 +227,16 @@ def test_bad_input_is_a_one_line_error(store, bad, message):
         (store / "Hopper-v5" / "ppo" / "seed1.json").write_text("{}")
     made, doc = make_doc(store)
     assert made.returncode == 1 and message in made.stderr and len(made.stderr.splitlines()) == 1 and not doc
+
+
+def test_the_campaign_plan_runs_each_cell_of_the_grids_once_in_its_order(tmp_path):
+    dry_run = subprocess.run(["bash", str(REPO / "scripts" / "sweep.sh"), "--plan", str(REPO / "scripts" / "campaign.plan"),
+                              "--seeds", "1 2 3 4 5", "--seeds-per-process", "5", "--out", str(tmp_path), "--dry-run"],
+                             capture_output=True, text=True, timeout=60)
+    assert dry_run.returncode == 0, dry_run.stderr
+    planned = [(line.split(" --env ")[1].split()[0], line.split(" --exp-name ")[1].split()[0])
+               for line in dry_run.stdout.splitlines()]
+    cells = {(env, agent) for grid in results.GRIDS.values() for env in grid.tasks for agent in grid.agents}
+    assert len(planned) == len(set(planned)) and set(planned) == cells
+    assert planned[:3] == [("Hopper-v5", "ppo"), ("Hopper-v5", "ppo_rnd"), ("Hopper-v5", "ppo_gasil")]
+    assert all("--seed 1 --num-seeds 5" in line for line in dry_run.stdout.splitlines())

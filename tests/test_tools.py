@@ -533,3 +533,23 @@ def test_parity_run_passes_a_stop_signal_on_to_the_run_going_and_starts_no_more(
     assert (first / "got_sigterm").exists()  # the run going got the signal (ours would write their checkpoint)
     assert not second.exists()  # and the next one never started
     assert benchmark.returncode == 1 and "0 done, 2 stopped" in stdout, stdout
+
+
+@pytest.mark.parametrize("plan, args, message", [
+    ("Hopper-v5\n", [], "plan.txt:1: a line is 'ENV AGENT [AGENT ...]', got 'Hopper-v5' alone"),
+    ("# nothing\n\n", [], "lists no runs"),
+    ("Hopper-v5 ppo nope\n", [], "unknown agent 'nope'"),
+    ("Hopper-v5 ppo\n", ["--agents", "ppo"], "--plan takes the place of --agents and --envs"),
+])
+def test_sweep_plan_bad_input_is_a_one_line_error(plan, args, message, tmp_path):
+    (tmp_path / "plan.txt").write_text(plan)
+    result = sweep("--plan", str(tmp_path / "plan.txt"), *args, "--seeds", "1", "--out", str(tmp_path / "sweep"))
+    assert result.returncode == 2 and message in result.stderr and len(result.stderr.splitlines()) == 1
+
+
+def test_sweep_plan_runs_its_lines_in_order(tmp_path):
+    (tmp_path / "plan.txt").write_text("# a comment\nSwimmer-v5 ppo_rnd ppo  # Swimmer first\n\nHopper-v5 ppo\n")
+    result = sweep("--plan", str(tmp_path / "plan.txt"), "--seeds", "2", "--out", str(tmp_path / "sweep"), "--dry-run")
+    assert result.returncode == 0, result.stderr
+    assert [(line.split()[2], line.split()[0]) for line in result.stdout.splitlines()] == [
+        ("Swimmer-v5", "ppo_rnd.py"), ("Swimmer-v5", "ppo.py"), ("Hopper-v5", "ppo.py")]
