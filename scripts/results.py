@@ -9,7 +9,8 @@ another study and are not read. For each grid with records, scripts/plot.py draw
 tables next to --out (results/{grid}.png, .md, .csv), the across-task scores normalised by ppo's runs as
 there. --out then holds:
 - how it was made: this command, and the commits and CPUs of the records used (the grids are to be run
-  on one commit of the code, issue 13, so more than one is said);
+  on one commit of the code, issue 13, so more than one is said, with what git finds changed between them
+  in the agent scripts and wrappers.py);
 - each grid's progress: runs done of its total, and the (task, agent) cells missing or short of seeds,
   with the seeds present;
 - the paper's Sec. 5.2 claims (issue 13), then those of its Figs. 4 and 5 (issue 14), each answered yes, no or
@@ -22,6 +23,7 @@ there. --out then holds:
 import argparse
 import json
 import shlex
+import subprocess
 import sys
 from collections import Counter
 from pathlib import Path
@@ -37,6 +39,8 @@ SEEDS = [1, 2, 3, 4, 5]
 STEPS = 1_000_000
 POINTS = 50  # step bins per curve: 20k steps each
 REFERENCE = "ppo"  # 1 on the normalised scale across tasks (0 is the random policy), as in plot.py
+REPO = Path(__file__).resolve().parents[1]
+AGENT_FILES = ["ppo.py", "ppo_rnd.py", "ppo_gasil.py", "ee_ppo.py", "wrappers.py"]  # the code a run's numbers depend on
 MAIN_TASKS = ["Hopper-v5", "Walker2d-v5", "HalfCheetah-v5"]  # where the paper claims EE wins
 
 
@@ -321,9 +325,27 @@ def provenance(records: Records) -> list[str]:
                                        for commit, count in commits.most_common()),
              "- Machines (CPU): " + ", ".join(f"{cpu} ({count} runs)" for cpu, count in cpus.most_common())]
     if len(commits) > 1:
-        lines.append("- More than one commit: the grids are to be run on one commit of the code (issue 13); check "
-                     "what changed between these before comparing their runs.")
+        lines.append("- More than one commit: the grids are to be run on one commit of the code (issue 13). "
+                     + agent_changes([commit for commit, _ in commits.most_common()]))
     return lines
+
+
+def agent_changes(commits: list[str], repo: Path = REPO) -> str:
+    """What `git diff --numstat` (in this repo) finds changed in the agent scripts and wrappers.py between the
+    most common commit and each other one, so that a reader sees whether the runs are of the same code."""
+    said = []
+    for other in commits[1:]:
+        diff = subprocess.run(["git", "-C", str(repo), "diff", "--numstat", commits[0], other, "--", *AGENT_FILES],
+                              capture_output=True, text=True)
+        if diff.returncode != 0:
+            said.append(f"`{other}` is not in this clone's history: compare it with `{commits[0]}` by hand.")
+            continue
+        changed = [f"{path} (+{added} -{removed})" for added, removed, path in
+                   (line.split("\t") for line in diff.stdout.splitlines())]
+        said.append(f"From `{commits[0]}` to `{other}` the agent scripts and wrappers.py "
+                    + (f"change in: {', '.join(changed)} (`git diff {commits[0]} {other} -- {' '.join(AGENT_FILES)}`)."
+                       if changed else "are the same."))
+    return " ".join(said)
 
 
 def progress(records: Records, grid: Grid) -> list[str]:

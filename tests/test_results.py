@@ -240,3 +240,23 @@ def test_the_campaign_plan_runs_each_cell_of_the_grids_once_in_its_order(tmp_pat
     assert len(planned) == len(set(planned)) and set(planned) == cells
     assert planned[:3] == [("Hopper-v5", "ppo"), ("Hopper-v5", "ppo_rnd"), ("Hopper-v5", "ppo_gasil")]
     assert all("--seed 1 --num-seeds 5" in line for line in dry_run.stdout.splitlines())
+
+
+def test_records_of_several_commits_say_what_changed_in_the_agent_code_between_them(tmp_path):
+    def commit(files: dict[str, str]) -> str:
+        for name, text in files.items():
+            (tmp_path / name).write_text(text)
+        subprocess.run(["git", "-C", str(tmp_path), "add", "-A"], check=True)
+        subprocess.run(["git", "-C", str(tmp_path), "-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "c"],
+                       check=True)
+        return subprocess.run(["git", "-C", str(tmp_path), "rev-parse", "--short=7", "HEAD"], capture_output=True,
+                              text=True, check=True).stdout.strip()
+
+    subprocess.run(["git", "init", "-q", str(tmp_path)], check=True)
+    first = commit({"ppo.py": "a\n", "ee_ppo.py": "b\n", "README.md": "x\n"})
+    docs_only = commit({"README.md": "y\n"})
+    agent_change = commit({"ee_ppo.py": "b\nc\n"})
+    said = results.agent_changes([first, docs_only, agent_change, "1234567"], repo=tmp_path)
+    assert f"From `{first}` to `{docs_only}` the agent scripts and wrappers.py are the same." in said
+    assert f"From `{first}` to `{agent_change}` the agent scripts and wrappers.py change in: ee_ppo.py (+1 -0)" in said
+    assert "`1234567` is not in this clone's history" in said
