@@ -225,7 +225,30 @@ def table(folders: list[Path]) -> str:
             versus = f"{diff:+.1f} [{low:+.1f}, {high:+.1f}], p = {p:.2f}"
         per_seed = ", ".join(f"{seed}: {value:.0f}" for seed, value in zip(seeds[(env, agent)], values))
         lines.append(f"| {task} | {agent} | {len(values)} | {values.mean():.1f} ± {std} | {per_seed} | {versus} |")
-    return "\n".join(lines) + "\n"
+    return "\n".join(lines) + "\n" + pooled_table(finals)
+
+
+def pooled_table(finals: dict[tuple[str, str], np.ndarray]) -> str:
+    """Each episodic variant run on two or more of the tasks CleanRL ran: every seed's final divided by
+    CleanRL's mean on its task, pooled over the tasks, against CleanRL's own seeds so divided (mean 1), by
+    Welch's test. Pooling the tasks doubles the seeds a side, so a smaller gap shows than on one task."""
+    tasks = {env for env, agent in finals if agent == CLEANRL and len(finals[(env, agent)]) > 1}
+    rows = []
+    for agent in sorted({agent for _, agent in finals if agent != CLEANRL and not agent.endswith("_dense")}):
+        shared = sorted(env for env in tasks if len(finals.get((env, agent), [])) > 1)
+        if len(shared) < 2:
+            continue
+        ratios = np.concatenate([finals[(env, agent)] / finals[(env, CLEANRL)].mean() for env in shared])
+        reference = np.concatenate([finals[(env, CLEANRL)] / finals[(env, CLEANRL)].mean() for env in shared])
+        diff, low, high, p = welch(ratios, reference)
+        rows.append(f"| {', '.join(shared)} episodic | {agent} | {len(shared)} tasks, {len(ratios)} v {len(reference)} "
+                    f"seeds | {ratios.mean():.3f} ± {ratios.std(ddof=1):.3f} | {diff:+.3f} [{low:+.3f}, {high:+.3f}], "
+                    f"p = {p:.2f} |")
+    if not rows:
+        return ""
+    return ("\nPooled over tasks (each seed's final divided by CleanRL's mean on its task; CleanRL's own are then "
+            "1 on average):\n\n| tasks | agent | seeds | final / CleanRL's mean, mean ± std (ddof 1) | "
+            "minus CleanRL [Welch 95% CI], p |\n|---|---|---|---|---|\n" + "\n".join(rows) + "\n")
 
 
 def scale_table() -> str:

@@ -489,20 +489,30 @@ def test_parity_runs_cleanrls_gymnasium_0_29_code_on_the_episodic_task(tmp_path)
     assert abs(paid - logged) < 1e-3  # the logged (dense) returns are the episodic rewards paid
 
 
-def test_parity_table_compares_each_variant_with_cleanrl_over_finished_runs_only(tmp_path):
+def write_parity_runs(folder, env, finals):
+    """Finished parity runs (their done files written) of each agent, a seed per final return."""
     steps = np.arange(100, 10_001, 100)
-    finals = {"cleanrl_ppo": [300.0, 320.0, 340.0], "ppo": [310.0, 330.0, 350.0], "ppo_cut_sum": [200.0, 205.0, 210.0]}
     for agent, values in finals.items():
         for seed, final in enumerate(values, start=1):
-            job = tmp_path / agent / "Hopper-v5" / f"seed{seed}"
-            write_run(job / "runs", "Hopper-v5", agent, seed, steps, np.where(steps >= 9000, final, 0.0))
+            job = folder / agent / env / f"seed{seed}"
+            write_run(job / "runs", env, agent, seed, steps, np.where(steps >= 9000, final, 0.0))
             (job / "done").touch()
-    write_run(tmp_path / "ppo_clip10" / "Hopper-v5" / "seeds1-5" / "runs", "Hopper-v5", "ppo_clip10", 1, steps,
-              np.ones(len(steps)))  # still running: no done file
-    result = subprocess.run([sys.executable, str(REPO / "scripts" / "parity.py"), "table", str(tmp_path)],
+    return steps
+
+
+def parity_table(folder):
+    result = subprocess.run([sys.executable, str(REPO / "scripts" / "parity.py"), "table", str(folder)],
                             capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stderr
-    rows = {line.split(" | ")[1]: line for line in result.stdout.splitlines()[2:]}
+    return result.stdout
+
+
+def test_parity_table_compares_each_variant_with_cleanrl_over_finished_runs_only(tmp_path):
+    steps = write_parity_runs(tmp_path, "Hopper-v5", {"cleanrl_ppo": [300.0, 320.0, 340.0], "ppo": [310.0, 330.0, 350.0],
+                                                      "ppo_cut_sum": [200.0, 205.0, 210.0]})
+    write_run(tmp_path / "ppo_clip10" / "Hopper-v5" / "seeds1-5" / "runs", "Hopper-v5", "ppo_clip10", 1, steps,
+              np.ones(len(steps)))  # still running: no done file
+    rows = {line.split(" | ")[1]: line for line in parity_table(tmp_path).splitlines()[2:]}
     assert sorted(rows) == ["cleanrl_ppo", "ppo", "ppo_cut_sum"]
     assert "| 3 | 320.0 ± 20.0 | 1: 300, 2: 320, 3: 340 |  |" in rows["cleanrl_ppo"]
     assert "+10.0 [-35.3, +55.3], p = 0.57" in rows["ppo"]  # Welch, df 4: t = 0.61, no detectable difference
@@ -553,3 +563,13 @@ def test_sweep_plan_runs_its_lines_in_order(tmp_path):
     assert result.returncode == 0, result.stderr
     assert [(line.split()[2], line.split()[0]) for line in result.stdout.splitlines()] == [
         ("Swimmer-v5", "ppo_rnd.py"), ("Swimmer-v5", "ppo.py"), ("Hopper-v5", "ppo.py")]
+
+
+def test_parity_table_pools_the_tasks_by_cleanrls_mean_on_each(tmp_path):
+    write_parity_runs(tmp_path, "Hopper-v5", {"cleanrl_ppo": [300.0, 320.0, 340.0], "ppo": [310.0, 330.0, 350.0],
+                                              "ppo_cut_sum": [200.0, 205.0, 210.0]})
+    write_parity_runs(tmp_path, "Walker2d-v5", {"cleanrl_ppo": [100.0, 200.0], "ppo": [150.0, 150.0]})
+    pooled = parity_table(tmp_path).split("Pooled over tasks")[1].splitlines()[4:]
+    # ppo's ratios: 310/320, 330/320, 350/320, 150/150, 150/150 (mean 1.019); CleanRL's average 1
+    assert pooled == ["| Hopper-v5, Walker2d-v5 episodic | ppo | 2 tasks, 5 v 5 seeds | 1.019 ± 0.047 | "
+                      "+0.019 [-0.276, +0.314], p = 0.87 |"]  # ppo_cut_sum ran on one task: not pooled
