@@ -20,7 +20,8 @@
 # they are packed. With --results DIR, each finished run also leaves its seeds' compact records
 # (scripts/records.py: DIR/env/agent/seedS.json, to commit), and a seed whose record is in DIR counts
 # as done: a campaign restarted on another machine goes on where its committed records end. An unfinished run's partial events are moved to OUT/incomplete/ (kept, not plotted) before it
-# starts again. A failing run does not stop the others: the sweep reports it at the end and exits 1.
+# starts again. A failing run does not stop the others: the sweep reports it at the end and exits 1, as it does
+# when stopped (its summary then counts the runs stopped, which resume, and those not started).
 # The SLURM array's task i runs line i of its own frozen copy of the commands (OUT/commands.STAMP.tsv,
 # beside OUT/sweep.STAMP.sbatch) through `sweep.sh --out OUT --commands FILE --task i`, the same code
 # path the local back end takes. The array asks SLURM for --requeue and for SIGUSR1 five minutes before
@@ -98,9 +99,9 @@ seed_done() {  # marker path (OUT/logs/agent__env__SEED.done)
 # One run: skip it if all its seeds are done; continue it with --resume if it left a checkpoint (a
 # kill, the end of a session, a SLURM time limit or preemption), else set aside its partial events and
 # start it. SIGTERM or SIGUSR1 to the sweep goes on to the run, which then writes its checkpoint and
-# stops. Mark it done (each of its seeds) or failed.
+# stops. Mark it done (each of its seeds), stopped or failed.
 run_one() {
-    local key="$1" cmd="$2" marker pending=0 checkpoint child status
+    local key="$1" cmd="$2" marker pending=0 checkpoint child status stopped=0
     for marker in $(seed_markers "$key"); do seed_done "$marker" || pending=1; done
     if ((!pending)); then echo "skip  $key (done)"; return 0; fi
     mkdir -p "$out/logs" "$out/incomplete"
@@ -112,11 +113,11 @@ run_one() {
         if [[ -d "$out/runs/$key" ]]; then mv "$out/runs/$key" "$out/incomplete/$key.$(date +%s)"; fi
         echo "start $key"
     fi
-    rm -f "$out/logs/$key.failed"
+    rm -f "$out/logs/$key.failed" "$out/logs/$key.stopped"
     echo "=== $(date -u '+%F %T') $cmd" >> "$out/logs/$key.log"
     (cd "$REPO" && OMP_NUM_THREADS=1 eval "exec $PYTHON $cmd") >> "$out/logs/$key.log" 2>&1 &
     child=$!
-    trap 'kill -TERM "$child" 2> /dev/null' TERM USR1
+    trap 'stopped=1; kill -TERM "$child" 2> /dev/null' TERM USR1
     wait "$child"; status=$?
     while kill -0 "$child" 2> /dev/null; do wait "$child"; status=$?; done  # a signal ended the wait, not the run
     trap - TERM USR1
@@ -126,6 +127,8 @@ run_one() {
             (cd "$REPO" && eval "$PYTHON scripts/records.py $(printf %q "$out/runs/$key") --out $(printf %q "$results")") \
                 >> "$out/logs/$key.log" 2>&1 || echo "FAIL  $key: no record made (see $out/logs/$key.log)"
         fi
+    elif ((stopped)); then
+        touch "$out/logs/$key.stopped"; echo "stop  $key (its checkpoint is kept: a restarted sweep resumes it)"; return 1
     else
         touch "$out/logs/$key.failed"; echo "FAIL  $key (see $out/logs/$key.log)"; return 1
     fi
@@ -226,7 +229,8 @@ fi
 
 # Local back end: at most $workers runs at a time, each on one torch thread. SIGTERM or SIGUSR1 goes on
 # to the running runs (each writes its checkpoint) and starts no more.
-failed=0 stopping=0
+failed=0 stopped=0 unstarted=0 stopping=0
+while IFS=$'\t' read -r key _; do rm -f "$out/logs/$key.failed" "$out/logs/$key.stopped"; done < "$commands"  # an earlier sweep's
 trap 'stopping=1; kill -TERM $(jobs -rp) 2> /dev/null' TERM USR1
 while IFS=$'\t' read -r key cmd; do
     while ((!stopping)) && (($(jobs -rp | wc -l) >= workers)); do wait -n; done
@@ -234,6 +238,13 @@ while IFS=$'\t' read -r key cmd; do
     run_one "$key" "$cmd" &
 done < "$commands"
 while [[ -n "$(jobs -rp)" ]]; do wait; done
-while IFS=$'\t' read -r key _; do [[ -e "$out/logs/$key.failed" ]] && { echo "failed: $key"; failed=$((failed + 1)); }; done < "$commands"
-echo "sweep: $total runs, $((total - failed)) done, $failed failed"
-((failed == 0))
+while IFS=$'\t' read -r key _; do
+    if [[ -e "$out/logs/$key.failed" ]]; then echo "failed: $key"; failed=$((failed + 1))
+    elif [[ -e "$out/logs/$key.stopped" ]]; then echo "stopped: $key"; stopped=$((stopped + 1))
+    else
+        for marker in $(seed_markers "$key"); do seed_done "$marker" || { unstarted=$((unstarted + 1)); break; }; done
+    fi
+done < "$commands"
+echo "sweep: $total runs, $((total - failed - stopped - unstarted)) done, $failed failed$( ((stopped + unstarted)) &&
+    printf ', %s stopped (they resume), %s not started' "$stopped" "$unstarted")"
+((failed + stopped + unstarted == 0))

@@ -7,6 +7,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -69,6 +70,31 @@ def test_a_failing_run_does_not_stop_the_others_and_finished_runs_are_skipped(tm
     assert "skip  ppo__Hopper-v5__1 (done)" in second.stdout and "skip  ppo_rnd__Hopper-v5__1 (done)" in second.stdout
     assert len(calls.read_text().splitlines()) == 6  # only the two unfinished runs ran again
     assert [p.name.split(".")[0] for p in (out / "incomplete").iterdir()] == ["ppo__Broken-v0__1"]  # kept aside
+
+
+SLOW_PYTHON = """#!/usr/bin/env bash
+trap 'kill $!; exit 1' TERM
+echo "$*" >> "$FAKE_CALLS"
+sleep 60 & wait
+"""
+
+
+def test_a_stopped_sweep_counts_its_runs_stopped_and_not_started_not_done(tmp_path, fake_python):
+    env, calls = fake_python
+    Path(env["PYTHON"]).write_text(SLOW_PYTHON)
+    out = tmp_path / "sweep"
+    (out / "logs").mkdir(parents=True)
+    (out / "logs" / "ppo_rnd__Hopper-v5__1.failed").touch()  # an earlier sweep's: not this one's failure
+    sweep_run = subprocess.Popen(["bash", SWEEP, "--agents", "ppo ppo_rnd", "--envs", "Hopper-v5", "--seeds", "1",
+                                  "--out", str(out)], stdout=subprocess.PIPE, text=True, env=env)
+    deadline = time.monotonic() + 60
+    while not calls.exists() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    sweep_run.send_signal(signal.SIGTERM)
+    stdout, _ = sweep_run.communicate(timeout=60)
+    assert sweep_run.returncode == 1 and len(calls.read_text().splitlines()) == 1, stdout
+    assert "stop  ppo__Hopper-v5__1 (its checkpoint is kept: a restarted sweep resumes it)" in stdout
+    assert "sweep: 2 runs, 0 done, 0 failed, 1 stopped (they resume), 1 not started" in stdout
 
 
 def test_slurm_array_maps_task_ids_to_runs_one_to_one(tmp_path, fake_python):
