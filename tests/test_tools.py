@@ -599,3 +599,23 @@ def test_parity_table_pools_the_tasks_by_cleanrls_mean_on_each(tmp_path):
     # ppo's ratios: 310/320, 330/320, 350/320, 150/150, 150/150 (mean 1.019); CleanRL's average 1
     assert pooled == ["| Hopper-v5, Walker2d-v5 episodic | ppo | 2 tasks, 5 v 5 seeds | 1.019 ± 0.047 | "
                       "+0.019 [-0.276, +0.314], p = 0.87 |"]  # ppo_cut_sum ran on one task: not pooled
+
+
+def test_same_numbers_finds_the_first_value_two_sets_of_runs_part_at(tmp_path):
+    steps = np.arange(100, 1001, 100)
+    returns = np.linspace(1.0, 2.0, len(steps))
+    later = returns.copy()
+    later[3] = np.nextafter(np.float32(later[3]), np.float32(10))  # one float32 step apart
+    for folder, seed_2 in (("a", returns), ("b", later)):
+        write_run(tmp_path / folder, "Hopper-v5", "ppo", 1, steps, returns)
+        write_run(tmp_path / folder, "Hopper-v5", "ppo", 2, steps, seed_2)
+    command = [sys.executable, str(REPO / "scripts" / "same_numbers.py"), str(tmp_path / "a"), str(tmp_path / "b")]
+    result = subprocess.run(command, capture_output=True, text=True, timeout=60)
+    assert result.returncode == 1, result.stderr
+    lines = result.stdout.splitlines()
+    assert lines[0] == "seed 1 charts/episodic_return: same (10 values)"
+    assert lines[1].startswith("seed 2 charts/episodic_return: differs at value 3 (step 400 | 400): ")
+    assert lines[1].endswith(", 7 significant digits shared")
+    (tmp_path / "c").mkdir()
+    empty = subprocess.run(command[:2] + [str(tmp_path / "a"), str(tmp_path / "c")], capture_output=True, text=True)
+    assert empty.returncode == 2 and "no seed has a run in both" in empty.stderr
