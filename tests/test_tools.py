@@ -217,6 +217,18 @@ def write_random_returns(path, envs):
     path.write_text(json.dumps({env: {"return": TASKS[env][0]} for env in envs}))
 
 
+def test_an_interval_is_a_function_of_its_scores_whatever_numpy_drew_before():
+    finals = np.array([2646.1, 1503.0, 2621.2, 2651.0, 2549.4])
+    first = plot.interval(finals)
+    np.random.seed(12345)  # rliable resamples from numpy's global generator; another draw came before
+    np.random.random(7)
+    after = np.random.get_state()[1].copy()
+    assert plot.interval(finals) == first
+    assert plot.bootstrap_ci(plot.probability_of_improvement, finals[:, None], finals[::-1, None] - 500) == \
+        plot.bootstrap_ci(plot.probability_of_improvement, finals[:, None], finals[::-1, None] - 500)
+    assert (np.random.get_state()[1] == after).all()  # and the caller's generator is left as it was
+
+
 def test_plot_across_tasks_normalises_by_ppo_and_gives_iqm_and_probability_of_improvement(tmp_path):
     records, randoms = tmp_path / "results", tmp_path / "random_returns.json"
     write_scores(records, TASKS, "ppo", 1.0)
