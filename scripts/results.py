@@ -15,7 +15,8 @@ there. --out then holds:
   with the seeds present;
 - the paper's Sec. 5.2 claims (issue 13), then those of its Figs. 4 and 5 (issue 14), each answered yes, no or
   unclear by the rule stated beside it, from the numbers present, and `pending (k of n runs)` until every run
-  the claim needs is in;
+  the claim needs is in; then issue 15's question (does ee_adaptive match ee_first_exp and ee_interval?) the
+  same way;
 - each grid's figure and plot.py's tables; for the adaptive grid, also its probability of improvement
   over ee_first_exp and ee_interval task by task.
 """
@@ -285,6 +286,27 @@ def direct_claim_d(records: Records) -> tuple[str, str, list[str]]:
     return answer, rule, table
 
 
+def adaptive_answer(records: Records, baseline: str) -> tuple[str, str, list[str]]:
+    """Issue 15's question, against one of the paper's schedules: P(ee_adaptive > baseline) over Hopper, Walker2d
+    and HalfCheetah together (rliable's probability of improvement: the per-task chances averaged over the tasks),
+    with its 95% stratified-bootstrap CI over 3 tasks x 5 v 5 seeds."""
+    agents = ["ee_adaptive", baseline]
+    answer = pending(records, agents, MAIN_TASKS)
+    lines = []
+    if not answer:
+        x, y = (np.array([finals(records, env, agent) for env in MAIN_TASKS]).T for agent in agents)
+        estimate = float(plot.probability_of_improvement(x, y)[0])
+        low, high = plot.bootstrap_ci(plot.probability_of_improvement, x, y)
+        answer = "beats it" if low > 0.5 else "falls short of it" if high < 0.5 else "level: no difference shown"
+        lines.append(f"- P(ee_adaptive > {baseline}) over the three tasks: {with_ci(estimate, low, high, 2)} "
+                     f"(3 tasks × 5 vs 5 seeds)")
+    rule = (f"over Hopper, Walker2d and HalfCheetah together, P(ee_adaptive > {baseline}) (the chance that a seed "
+            "of ee_adaptive ends above a seed of it on the same task, averaged over the tasks): beats it if its 95% "
+            "CI lies above 0.5, falls short of it if below 0.5, else level: no difference shown (which at 5 seeds a "
+            "task does not rule out a modest one either way). Task by task, the table at the end of this page.")
+    return answer, rule, lines
+
+
 def claim_section(title: str, intro: str, answered: list[tuple[str, tuple[str, str, list[str]]]]) -> list[str]:
     """A heading and its paragraph, then each claim's heading, answer, rule and evidence."""
     lines = [f"## {title}", "", intro]
@@ -308,10 +330,14 @@ def claims(records: Records, randoms: dict[str, float], stds: dict[str, float]) 
                 ("(b) Direct mixing with beta = 1 is about GASIL's level (Fig. 5)", direct_claim_b(records, randoms)),
                 ("(c) The larger beta, the worse direct mixing gets (Fig. 5)", direct_claim_c(records)),
                 ("(d) Every direct variant is below EE_first_exp (Figs. 3 and 5)", direct_claim_d(records))]
+    adaptive = [(f"Against {baseline}", adaptive_answer(records, baseline)) for baseline in ["ee_first_exp", "ee_interval"]]
     return [*claim_section("Claims (paper Sec. 5.2, issue 13)", intro, sec_5_2), "",
             *claim_section("Claims of Figs. 4 and 5 (paper Secs. 5.3-5.4, issue 14)",
                            "As above, on Hopper, Walker2d and HalfCheetah; ee_first_exp and ppo_gasil are the "
-                           "Fig. 3 grid's runs, not run again.", figs_4_5)]
+                           "Fig. 3 grid's runs, not run again.", figs_4_5), "",
+            *claim_section("Adaptive nu: does it match the paper's schedules without their constants? (issue 15)",
+                           "ee_ppo.py --schedule adaptive (ours; not in the paper) beside the Fig. 3 grid's runs of "
+                           "the two schedules, on Hopper, Walker2d and HalfCheetah.", adaptive)]
 
 
 def provenance(records: Records) -> list[str]:

@@ -136,6 +136,9 @@ def test_a_partial_store_says_what_is_missing_and_claims_are_pending(store):
     assert "- Hopper-v5: ppo_gasil has 0 seeds, too few for Welch's interval" in claim(doc, "b", issue=14)
     assert "| Hopper-v5 | ee_first_exp | no runs | no runs |\n| Hopper-v5 | ee_random_exp | — | no runs |" \
         in claim(doc, "a", issue=14)
+    adaptive = doc.split("\n## Adaptive nu: does it match the paper's schedules")[1].split("\n## ")[0]
+    assert "### Against ee_first_exp\n\nAnswer: **pending (3 of 30 runs)**." in adaptive
+    assert "### Against ee_interval\n\nAnswer: **pending (0 of 30 runs)**." in adaptive
     assert doc.split("## Fig. 5: direct mixing, beta 1 to 16 (issue 14)\n\n")[1].startswith("No runs yet.")
     # PPO does not beat random on Walker2d, so only Hopper is left to normalise by: no aggregate, and said why.
     assert "Across tasks: none; the aggregate needs two or more tasks where ppo beats the random policy, to " \
@@ -206,6 +209,26 @@ def test_issue_14s_claims_are_pending_until_their_own_cells_are_in(store):
     assert "- HalfCheetah-v5: mean final return direct_b1 123.0; direct_b2 113.0; direct_b4 103.0; direct_b8 83.0; " \
            "direct_b16 91.0; pairs of betas with the larger beta's mean above: 1 of 10" in evidence
     assert results.direct_claim_d(records)[0] == "pending (88 of 90 runs)"
+
+
+@pytest.mark.parametrize("adaptive, answer", [
+    ([1100.0] * 3, "beats it"),
+    ([300.0] * 3, "falls short of it"),
+    ([1100.0, 300.0, 500.0], "level: no difference shown"),  # above on one task, below on one, level on one
+])
+def test_issue_15s_question_is_answered_over_the_three_tasks_by_its_rule(store, adaptive, answer):
+    for env, level in zip(results.MAIN_TASKS, adaptive):
+        write_cell(store, env, "ee_adaptive", level + np.arange(1.0, 6.0))
+        write_cell(store, env, "ee_first_exp", 500 + np.arange(1.0, 6.0))
+    records, _ = results.load_records(store)
+    got, _, evidence = results.adaptive_answer(records, "ee_first_exp")
+    assert got == answer
+    assert evidence[0].startswith("- P(ee_adaptive > ee_first_exp) over the three tasks: ")
+    assert evidence[0].endswith(" (3 tasks × 5 vs 5 seeds)")
+    assert results.adaptive_answer(records, "ee_interval")[0] == "pending (15 of 30 runs)"
+    del records[("HalfCheetah-v5", "ee_adaptive", 5)]
+    assert results.adaptive_answer(records, "ee_first_exp") == ("pending (29 of 30 runs)", results.adaptive_answer(
+        records, "ee_first_exp")[1], [])
 
 
 def test_probability_of_improvement_is_rliables_ties_half():
