@@ -182,7 +182,7 @@ def bootstrap_ci(statistic, *scores: np.ndarray) -> tuple[float, float]:
     """The 95% stratified-bootstrap CI (rliable, 2,000 resamples, fixed random state) of a statistic of a
     (runs x tasks) score matrix, or of two of them, resampled independently (for a comparison).
 
-    rliable 1.2's StratifiedBootstrap draws its resamples from numpy's global generator and never reads the
+    rliable 1.2's StratifiedBootstrap draws its resamples from numpy's global generator and never reads a
     random_state it is given, so the same scores got another interval on each call (in the 3rd-4th digit):
     the global generator is seeded here, and put back after, to make an interval a function of its scores."""
     from rliable import library as rly  # the plot extra's; only needed for intervals
@@ -191,7 +191,7 @@ def bootstrap_ci(statistic, *scores: np.ndarray) -> tuple[float, float]:
     np.random.seed(0)
     try:
         _, ci = rly.get_interval_estimates({"scores": scores[0] if len(scores) == 1 else scores}, statistic,
-                                           reps=2000, random_state=np.random.RandomState(0))
+                                           reps=2000)
     finally:
         np.random.set_state(outside)
     return float(ci["scores"][0, 0]), float(ci["scores"][1, 0])

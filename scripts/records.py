@@ -18,7 +18,11 @@ A run directory (named `{env}__{agent}__{seed}__{time}` by the agent scripts; th
 - steps, wall_time_s (first to last event: for a resumed run, the time it was stopped included) and
   sps (the run's last `charts/SPS`; for a resumed run, since its resume);
 - provenance: the run's first provenance entry (commit, dirty tree, library versions, CPU), and the
-  directory it was made from.
+  directory it was made from;
+- resumes: each time the run was stopped and went on from its checkpoint, the step it went on from and the
+  commit (and dirty flag) it went on at, from the provenance entry every start writes (empty for a run
+  that ran through). Its episodes after a resume are not those an uninterrupted run would have had (the
+  environments start afresh), so a results table says which runs these are.
 An existing record is kept (a campaign goes on where its committed records end) unless --overwrite.
 """
 
@@ -85,12 +89,16 @@ def record(run_dir: Path, bin_size: int) -> dict | None:
     if "eval/episodic_return" in scalars:
         returns = [e.value for e in events.Scalars("eval/episodic_return")]
         evaluation = {"eval_return": float(np.mean(returns)), "eval_episodes": len(returns)}
-    provenance = table_rows(text["provenance/text_summary"][0]) if "provenance/text_summary" in text else {}
+    starts = [(e.step, table_rows(e.tensor_proto.string_val[0].decode()))
+              for e in events.Tensors("provenance/text_summary")] if "provenance/text_summary" in texts else []
+    provenance = starts[0][1] if starts else {}
     walls = [e.wall_time for tag in scalars for e in events.Scalars(tag)]
     return {"agent": match["agent"], "env": match["env"], "seed": int(match["seed"]), "flags": flags,
             "bin_steps": bin_size, "curves": curves, "final_return": final, "final_episodes": episodes, **evaluation,
             "steps": last_step, "wall_time_s": round(max(walls) - min(walls), 1), "sps": int(sps[-1].value),
             "provenance": {key: value(v) if key == "dirty" else v for key, v in provenance.items()},
+            "resumes": [{"step": step, "commit": rows.get("commit"), "dirty": value(rows.get("dirty", "None"))}
+                        for step, rows in starts[1:]],
             "run_dir": run_dir.name}
 
 

@@ -9,8 +9,8 @@ another study and are not read. For each grid with records, scripts/plot.py draw
 tables next to --out (results/{grid}.png, .md, .csv), the across-task scores normalised by ppo's runs as
 there. --out then holds:
 - how it was made: this command, and the commits and CPUs of the records used (the grids are to be run
-  on one commit of the code, issue 13, so more than one is said, with what git finds changed between them
-  in the agent scripts and wrappers.py);
+  on one commit of the code, issue 13, so more than one, a resumed run's included, is said, with what git
+  finds changed between them in the agent scripts and wrappers.py), and which runs were stopped and resumed;
 - each grid's progress: runs done of its total, and the (task, agent) cells missing or short of seeds,
   with the seeds present;
 - the paper's Sec. 5.2 claims (issue 13), then those of its Figs. 4 and 5 (issue 14), each answered yes, no or
@@ -350,9 +350,34 @@ def provenance(records: Records) -> list[str]:
                                        + (f", {dirty[commit]} from a dirty tree" if dirty[commit] else "") + ")"
                                        for commit, count in commits.most_common()),
              "- Machines (CPU): " + ", ".join(f"{cpu} ({count} runs)" for cpu, count in cpus.most_common())]
-    if len(commits) > 1:
+    resumed_at = [resume["commit"][:7] for record in records.values() for resume in record.get("resumes", [])]
+    every_commit = [commit for commit, _ in commits.most_common()]
+    every_commit += sorted(set(resumed_at) - set(every_commit))
+    if len(every_commit) > 1:
         lines.append("- More than one commit: the grids are to be run on one commit of the code (issue 13). "
-                     + agent_changes([commit for commit, _ in commits.most_common()]))
+                     + agent_changes(every_commit))
+    return lines + resumed_runs(records)
+
+
+def resumed_runs(records: Records) -> list[str]:
+    """Lines naming the runs that were stopped and went on from their checkpoints (a cell's seeds together where
+    they resumed at the same steps and commits), and how many records predate records.py noting it."""
+    resumed = {}  # (env, agent, where) -> seeds
+    for (env, agent, seed), record in sorted(records.items()):
+        if record.get("resumes"):
+            where = ", then ".join(f"{resume['step']:,} (at `{resume['commit'][:7]}`"
+                                   + (", dirty tree" if resume["dirty"] else "") + ")" for resume in record["resumes"])
+            resumed.setdefault((env, agent, where), []).append(seed)
+    runs = sum(len(seeds) for seeds in resumed.values())
+    lines = [f"- Stopped and resumed from their checkpoints: {runs} of {len(records)} runs" + (
+        ". A resumed run's training state goes on, but its environments start afresh, so its episodes after the "
+        "resume are not an uninterrupted run's: " + "; ".join(
+            f"{env} {agent} seed{'s' if len(seeds) > 1 else ''} {' '.join(map(str, seeds))} at step {where}"
+            for (env, agent, where), seeds in resumed.items()) if runs else "")]
+    unnoted = sum("resumes" not in record for record in records.values())
+    if unnoted:
+        lines.append(f"- {unnoted} records were made before scripts/records.py noted resumes: whether those runs "
+                     "were stopped and resumed is not in them.")
     return lines
 
 

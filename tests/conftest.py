@@ -65,9 +65,10 @@ def assert_clear_error(script: str, flags: list[str], fragment: str, runs_dir: P
 
 
 def write_record(folder: Path, env: str, agent: str, seed: int, final: float, nu: list | None = None,
-                 steps: int = 100_000, provenance: dict | None = None) -> None:
+                 steps: int = 100_000, provenance: dict | None = None, resumes: list | None = ()) -> None:
     """A compact record as scripts/records.py writes it: the steps in 10 bins, ending at the final return; with nu
-    (10 bins), an EE agent's; provenance by default a clean tree at commit 000..."""
+    (10 bins), an EE agent's; provenance by default a clean tree at commit 000...; resumes by default none, and
+    None for a record made before records.py noted them (no key)."""
     path = folder / env / agent / f"seed{seed}.json"
     path.parent.mkdir(parents=True, exist_ok=True)
     flags = {"exp_name": agent, "seed": seed, "env": env, "episodic": True, "total_timesteps": steps,
@@ -78,5 +79,6 @@ def write_record(folder: Path, env: str, agent: str, seed: int, final: float, nu
         "final_return": final,
         "final_episodes": 40, "steps": steps, "wall_time_s": 60.0, "sps": 1666,
         "provenance": provenance or {"commit": "0" * 40, "dirty": False},
+        **({} if resumes is None else {"resumes": list(resumes)}),
         "run_dir": f"{env}__{agent}__{seed}__1700000000"},
         indent=1) + "\n")

@@ -13,6 +13,9 @@ import torch
 import ppo
 from conftest import REPO, assert_clear_error, read_scalars, run_cli, run_main
 
+sys.path.insert(0, str(REPO / "scripts"))
+import records  # noqa: E402
+
 SHORT = ["--num-steps", "512", "--num-minibatches", "4", "--update-epochs", "2", "--save-every", "1"]
 
 
@@ -64,6 +67,11 @@ def test_a_killed_run_resumes_from_its_checkpoint(script, extra, tmp_path, monke
     assert lrs == pytest.approx([3e-4 * (1 - i / 12) for i in range(12)])  # the anneal went on, not anew
     if script == "ee_ppo":  # the schedule's position continued: nu follows the global step throughout
         assert [value for _, value in scalars["charts/nu"]] == [1, 1, 0, 0] * 3
+    # Its compact record says where it went on from, and at which commit (the provenance each start writes).
+    record = records.record(run_dir, batch)
+    assert [resume["step"] for resume in record["resumes"]] == [saved_step]
+    assert record["resumes"][0]["commit"] == record["provenance"]["commit"] and len(record["provenance"]["commit"]) == 40
+    assert isinstance(record["resumes"][0]["dirty"], bool)
     # How close it stays to an uninterrupted run: identical up to the checkpoint; after it, fresh episodes.
     uninterrupted = read_scalars(run_main(script, flags[:-2], tmp_path / "uninterrupted", monkeypatch))
     returns = scalars["charts/episodic_return"]

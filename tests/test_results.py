@@ -27,10 +27,10 @@ def store(tmp_path):
     return tmp_path / "results"
 
 
-def write_cell(store, env, agent, finals, provenance=MACHINE):
-    """An agent's 1M-step records on a task, seeds 1, 2, ... ending at these final returns."""
+def write_cell(store, env, agent, finals, provenance=MACHINE, resumes=()):
+    """An agent's 1M-step records on a task, seeds 1, 2, ... ending at these final returns (resumes: each seed's)."""
     for seed, final in enumerate(finals, start=1):
-        write_record(store, env, agent, seed, final, steps=results.STEPS, provenance=provenance)
+        write_record(store, env, agent, seed, final, steps=results.STEPS, provenance=provenance, resumes=resumes)
 
 
 def make_doc(store):
@@ -107,8 +107,11 @@ def test_a_complete_fig3_grid_where_ee_clearly_wins_answers_the_claims_by_their_
 def test_a_partial_store_says_what_is_missing_and_claims_are_pending(store):
     write_cell(store, "Hopper-v5", "ppo", [100.0, 110.0, 120.0, 130.0, 140.0])
     write_cell(store, "Hopper-v5", "ee_first_exp", [500.0, 600.0, 700.0],
-               provenance={"commit": "1234567" + "f" * 33, "dirty": True, "cpu": "Test CPU B"})
+               provenance={"commit": "1234567" + "f" * 33, "dirty": True, "cpu": "Test CPU B"},
+               resumes=[{"step": 233472, "commit": "1234567" + "f" * 33, "dirty": True},
+                        {"step": 491520, "commit": "7654321" + "e" * 33, "dirty": False}])  # went on at a 3rd commit
     write_cell(store, "Walker2d-v5", "ppo", [-10.0, -5.0])  # below the random policy: no scale on Walker2d
+    write_record(store, "Walker2d-v5", "ppo", 2, -5.0, steps=results.STEPS, provenance=MACHINE, resumes=None)
     write_record(store, "Hopper-v5", "ee_adaptive", 1, 300.0)  # a 100k-step run: not of a grid
     write_cell(store / "parity", "Hopper-v5", "ppo", [1.0])  # another study's: not read
     made, doc = make_doc(store)
@@ -118,6 +121,12 @@ def test_a_partial_store_says_what_is_missing_and_claims_are_pending(store):
     assert "- Commits: `abcdef0` (7 runs), `1234567` (3 runs, 3 from a dirty tree)" in doc
     assert "- Machines (CPU): Test CPU A (7 runs), Test CPU B (3 runs)" in doc
     assert "- More than one commit: the grids are to be run on one commit of the code" in doc
+    assert "`7654321` is not in this clone's history" in doc  # a resume's commit is compared as well
+    assert ("- Stopped and resumed from their checkpoints: 3 of 10 runs. A resumed run's training state goes on, "
+            "but its environments start afresh, so its episodes after the resume are not an uninterrupted run's: "
+            "Hopper-v5 ee_first_exp seeds 1 2 3 at step 233,472 (at `1234567`, dirty tree), then 491,520 (at "
+            "`7654321`)\n") in doc
+    assert "- 1 records were made before scripts/records.py noted resumes: whether those runs were stopped" in doc
     fig3 = doc.split("- **Fig. 3: the five agents on the six tasks (issue 13)**: ")[1].split("\n- **")[0]
     assert fig3.splitlines() == [
         "10 of 150 runs; missing or short of seeds (agent: seeds present):",

@@ -443,6 +443,7 @@ def test_a_real_runs_record_holds_its_identity_curve_final_and_provenance_and_pl
     assert len(record["curves"]["episodic_return"]) == 4 and record["final_episodes"] > 0
     assert record["eval_episodes"] == 10  # ppo.py's default evaluation after training, under its own tag
     assert len(record["provenance"]["commit"]) == 40 and record["provenance"]["torch"]
+    assert record["resumes"] == []  # it ran through (test_reliability.py: a resumed one's)
     tables = []
     for source in (runs, records):  # the same table from the event files and from the record
         out = tmp_path / source.name
