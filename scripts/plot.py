@@ -248,12 +248,12 @@ def aggregate_row(metric: str, agent: str, baseline: str, envs: list[str], stati
     """A row of the across-task table: the statistic of the agents' normalised scores over the envs (one score
     table, or the agent's and the baseline's), with its interval where every env has enough seeds."""
     row = {"metric": metric, "agent": agent, "baseline": baseline, "tasks": " ".join(envs)}
+    matrices = [score_matrix(table, envs) for table in scores] if envs else []
+    seeds = " vs ".join(str(len(matrix)) for matrix in matrices)
     if len(envs) < 2:
         nan = float("nan")
-        return {**row, "seeds": "", "estimate": nan, "interval_low": nan, "interval_high": nan,
+        return {**row, "seeds": seeds, "estimate": nan, "interval_low": nan, "interval_high": nan,
                 "interval": f"none: the aggregate needs two or more tasks, and it has {len(envs)}"}
-    matrices = [score_matrix(table, envs) for table in scores]
-    seeds = " vs ".join(str(len(matrix)) for matrix in matrices)
     shape = f"{len(envs)} tasks × {seeds} seeds"
     low = high = float("nan")
     method = f"omitted: too few seeds for a CI ({shape}; it needs {MIN_SEEDS_FOR_CI} a task)"

@@ -283,6 +283,7 @@ def test_plot_across_tasks_needs_two_tasks_the_reference_and_five_seeds_for_an_i
     for one_task in (gasil, over_gasil):
         assert np.isnan(one_task["estimate"])
         assert one_task["interval"] == "none: the aggregate needs two or more tasks, and it has 1"
+    assert (gasil["seeds"], over_gasil["seeds"]) == ("3", "3 vs 3")  # its one task's seeds are still said
     # SPREAD[:3] averages -0.1: PPO's mean, the 1, is 0.9 on write_scores's scale, and EE's 2.9.
     assert ppo["estimate"] == pytest.approx(1.0) and ee["estimate"] == pytest.approx(2.9 / 0.9)
     assert ee["tasks"] == "Hopper-v5 Walker2d-v5"
