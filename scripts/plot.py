@@ -314,7 +314,7 @@ def across_tasks(runs: dict, agents: list[str], reference: str, random_path: Pat
                      f"policy's, so it gives no scale).")
     lines += ["", "| metric | agent | tasks × seeds | estimate | interval |", "|---|---|---|---|---|"]
     lines += [f"| {r['metric']} | {r['agent']} | {len(r['tasks'].split())} × {r['seeds'] or '-'} | "
-              + (f"{r['estimate']:.2f}" if r["seeds"] else "-") + " | "
+              + ("-" if np.isnan(r["estimate"]) else f"{r['estimate']:.2f}") + " | "
               + (f"[{r['interval_low']:.2f}, {r['interval_high']:.2f}] " if r["interval"].startswith("95%") else "")
               + f"{r['interval']} |" for r in rows]
     return rows, lines
