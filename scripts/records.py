@@ -69,8 +69,8 @@ def record(run_dir: Path, bin_size: int) -> dict | None:
     scalars, texts = events.Tags()["scalars"], events.Tags()["tensors"]
     if "charts/SPS" not in scalars or "hyperparameters/text_summary" not in texts:
         return None
-    text = {tag: [e.tensor_proto.string_val[0].decode() for e in events.Tensors(tag)] for tag in texts}
-    flags = {key: value(v) for key, v in table_rows(text["hyperparameters/text_summary"][0]).items()}
+    text = {tag: [(e.step, e.tensor_proto.string_val[0].decode()) for e in events.Tensors(tag)] for tag in texts}
+    flags = {key: value(v) for key, v in table_rows(text["hyperparameters/text_summary"][0][1]).items()}
     batch = flags["num_envs"] * flags["num_steps"]
     last_step = flags["total_timesteps"] // batch * batch
     sps = events.Scalars("charts/SPS")
@@ -89,8 +89,7 @@ def record(run_dir: Path, bin_size: int) -> dict | None:
     if "eval/episodic_return" in scalars:
         returns = [e.value for e in events.Scalars("eval/episodic_return")]
         evaluation = {"eval_return": float(np.mean(returns)), "eval_episodes": len(returns)}
-    starts = [(e.step, table_rows(e.tensor_proto.string_val[0].decode()))
-              for e in events.Tensors("provenance/text_summary")] if "provenance/text_summary" in texts else []
+    starts = [(step, table_rows(written)) for step, written in text.get("provenance/text_summary", [])]
     provenance = starts[0][1] if starts else {}
     walls = [e.wall_time for tag in scalars for e in events.Scalars(tag)]
     return {"agent": match["agent"], "env": match["env"], "seed": int(match["seed"]), "flags": flags,
