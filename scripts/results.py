@@ -6,8 +6,8 @@ Reads the compact records (scripts/records.py) in the store's layout, STORE/{env
 keeps those of a grid below: one of its agents on one of its tasks, seeds 1-5, 1,000,000 steps, episodic
 reward. Any other record is counted as left out; records a folder deeper, as results/parity/ holds, belong to
 another study and are not read. For each grid with records, scripts/plot.py draws its figure and writes its
-tables next to --out (results/{grid}.png, .md, .csv), the across-task scores normalised by ppo's runs as
-there. --out then holds:
+tables next to --out (results/{grid}.png, .md, .csv), the across-task scores normalised by ppo_gasil's runs
+(REFERENCE, below) as there. --out then holds:
 - how it was made: this command, and the commits and CPUs of the records used (the grids are to be run
   on one commit of the code, issue 13, so more than one, a resumed run's included, is said, with what git
   finds changed between them in the agent scripts and wrappers.py), and which runs were stopped and resumed;
@@ -39,7 +39,12 @@ import plot  # noqa: E402
 SEEDS = [1, 2, 3, 4, 5]
 STEPS = 1_000_000
 POINTS = 50  # step bins per curve: 20k steps each
-REFERENCE = "ppo"  # 1 on the normalised scale across tasks (0 is the random policy), as in plot.py
+# 1 on the normalised scale across tasks (0 is the random policy), plot.py's --reference. Not plot.py's default,
+# ppo: with the episode's reward paid at its end, ppo ends below the random policy on HalfCheetah-v5 (it gives
+# that task no scale, and plot.py would leave it out of every aggregate). ppo_gasil, the strongest baseline, is
+# run on every task of every grid and, on the tasks where an agent learns at all, beats random; 1 is then GASIL's
+# level, the bar claim (a) sets. Chosen before HalfCheetah's ppo_gasil runs were in.
+REFERENCE = "ppo_gasil"
 REPO = Path(__file__).resolve().parents[1]
 AGENT_FILES = ["ppo.py", "ppo_rnd.py", "ppo_gasil.py", "ee_ppo.py", "wrappers.py"]  # the code a run's numbers depend on
 MAIN_TASKS = ["Hopper-v5", "Walker2d-v5", "HalfCheetah-v5"]  # where the paper claims EE wins

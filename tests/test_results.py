@@ -110,7 +110,7 @@ def test_a_partial_store_says_what_is_missing_and_claims_are_pending(store):
                provenance={"commit": "1234567" + "f" * 33, "dirty": True, "cpu": "Test CPU B"},
                resumes=[{"step": 233472, "commit": "1234567" + "f" * 33, "dirty": True},
                         {"step": 491520, "commit": "7654321" + "e" * 33, "dirty": False}])  # went on at a 3rd commit
-    write_cell(store, "Walker2d-v5", "ppo", [-10.0, -5.0])  # below the random policy: no scale on Walker2d
+    write_cell(store, "Walker2d-v5", "ppo", [-10.0, -5.0])
     write_record(store, "Walker2d-v5", "ppo", 2, -5.0, steps=results.STEPS, provenance=MACHINE, resumes=None)
     write_record(store, "Hopper-v5", "ee_adaptive", 1, 300.0)  # a 100k-step run: not of a grid
     write_cell(store / "parity", "Hopper-v5", "ppo", [1.0])  # another study's: not read
@@ -149,10 +149,28 @@ def test_a_partial_store_says_what_is_missing_and_claims_are_pending(store):
     assert "### Against ee_first_exp\n\nAnswer: **pending (3 of 30 runs)**." in adaptive
     assert "### Against ee_interval\n\nAnswer: **pending (0 of 30 runs)**." in adaptive
     assert doc.split("## Fig. 5: direct mixing, beta 1 to 16 (issue 14)\n\n")[1].startswith("No runs yet.")
-    # PPO does not beat random on Walker2d, so only Hopper is left to normalise by: no aggregate, and said why.
-    assert "Across tasks: none; the aggregate needs two or more tasks where ppo beats the random policy, to " \
-           "normalise by, and it has 1 (it does not on Walker2d-v5)." in doc
+    # No runs of ppo_gasil, the reference: no aggregate, and said why.
+    assert "Across tasks: none; the aggregate needs two or more tasks with runs of ppo_gasil to normalise by, " \
+           "and it has 0" in doc
     assert "| Hopper-v5 | ee_first_exp | 3 | 600.0 ± 100.0 | 1:500.0, 2:600.0, 3:700.0 |" in doc
+
+
+@pytest.mark.parametrize("gasil_on_halfcheetah, kept", [(-100.0, True), (-300.0, False)])
+def test_the_aggregate_is_normalised_by_ppo_gasil_so_ppo_below_random_loses_no_task(store, gasil_on_halfcheetah, kept):
+    # Episodic HalfCheetah as measured: ppo ends below the random policy's -290, which gives the task no scale.
+    ends = np.arange(1.0, 6.0)
+    for env in results.MAIN_TASKS:
+        levels = {"ppo": -400 if env == "HalfCheetah-v5" else 100, "ppo_rnd": 110,
+                  "ppo_gasil": gasil_on_halfcheetah if env == "HalfCheetah-v5" else 120, "ee_first_exp": 1100}
+        for agent, level in levels.items():
+            write_cell(store, env, agent, level + ends)
+    made, doc = make_doc(store)
+    assert made.returncode == 0, made.stderr
+    fig3 = doc.split("## Fig. 3: the five agents on the six tasks (issue 13)")[1].split("\n## ")[0]
+    assert "/ (ppo_gasil's mean final return - random) per task" in fig3 and "1 is ppo_gasil's mean." in fig3
+    tasks = 3 if kept else 2
+    assert f"| IQM of normalised score | ppo_gasil | {tasks} × 5 | 1.00 |" in fig3
+    assert ("Left out: HalfCheetah-v5 (ppo_gasil's mean final return is not above the random policy's" in fig3) != kept
 
 
 @pytest.mark.parametrize("gasil_on_walker, answer", [
