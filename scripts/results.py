@@ -312,6 +312,51 @@ def adaptive_answer(records: Records, baseline: str) -> tuple[str, str, list[str
     return answer, rule, lines
 
 
+SWITCH = 300_000  # ee_first_exp's exploration stage: ee_ppo.py's --explore-steps default (the paper's 3e5)
+
+
+def span_return(record: dict, end: int) -> float:
+    """The mean of a run's episodic-return bins over the last 10% of its first `end` steps (nan with none)."""
+    size = record["bin_steps"]
+    values = [v for v in record["curves"]["episodic_return"][(end - end // 10) // size:end // size] if v is not None]
+    return float(np.mean(values)) if values else float("nan")
+
+
+def imitation_time(records: Records) -> list[str]:
+    """ee_first_exp after its 700k steps of imitation beside ppo_gasil after the same 700k: did the exploration
+    stage pay for the steps it took from imitation? With the buffer's best at the switch, a table per main task."""
+    steps = STEPS - SWITCH
+    lines = ["## The same time in imitation: ee_first_exp at 1M beside ppo_gasil at 700k", "",
+             f"Why claim (a) falls as it does. ee_first_exp explores for its first {SWITCH:,} steps and imitates for "
+             f"the other {steps:,}; ppo_gasil imitates from its first step. Were the exploration stage only a delay, "
+             f"ee_first_exp at {STEPS:,} would be at ppo_gasil's level at {steps:,} (P near 0.5); above it, exploring "
+             "bought more than the steps it cost. The buffer's best (`charts/buffer_return_max`: the external "
+             f"return of the best episode in the top-k buffer, in the bin ending at {SWITCH:,}) says which filled the "
+             "buffer better in those first steps. A return here is the mean of the records' 10k-step bins of "
+             "`charts/episodic_return` over the span's last 10% (each bin the mean of its episodes), mean ± std over "
+             "the seeds; P(A > B) as in the claims, with its 95% CI (rliable) where each has 5 seeds.", "",
+             f"| task | buffer's best at {SWITCH // 1000}k: ppo_gasil | ee_first_exp | return at {steps // 1000}k: "
+             f"ppo_gasil | ee_first_exp at {STEPS // 1000}k | P(ee_first_exp at {STEPS // 1000}k > ppo_gasil at "
+             f"{steps // 1000}k) |", "|---|---|---|---|---|---|"]
+    runs = {agent: {env: [records[(env, agent, seed)] for seed in SEEDS if (env, agent, seed) in records]
+                    for env in MAIN_TASKS} for agent in ["ppo_gasil", "ee_first_exp"]}
+    for env in MAIN_TASKS:
+        gasil, ee = runs["ppo_gasil"][env], runs["ee_first_exp"][env]
+        if not gasil or not ee:
+            lines.append(f"| {env} | no runs of " + " and ".join(a for a in runs if not runs[a][env]) + " | | | | |")
+            continue
+        at_switch = [np.array([r["curves"]["buffer_return_max"][SWITCH // r["bin_steps"] - 1] for r in group],
+                              dtype=float) for group in (gasil, ee)]  # a bin with nothing logged (None) is nan
+        x, y = np.array([span_return(r, STEPS) for r in ee])[:, None], np.array([span_return(r, steps) for r in gasil])[:, None]
+        low = high = float("nan")
+        if min(len(x), len(y)) >= plot.MIN_SEEDS_FOR_CI:
+            low, high = plot.bootstrap_ci(plot.probability_of_improvement, x, y)
+        cells = [f"{v.mean():.1f} ± {v.std(ddof=1):.1f}" if len(v) > 1 else f"{v.mean():.1f}" for v in [*at_switch, y, x]]
+        estimate = float(plot.probability_of_improvement(x, y)[0])
+        lines.append(f"| {env} | " + " | ".join(cells) + f" | {with_ci(estimate, low, high, 2)} |")
+    return lines
+
+
 def claim_section(title: str, intro: str, answered: list[tuple[str, tuple[str, str, list[str]]]]) -> list[str]:
     """A heading and its paragraph, then each claim's heading, answer, rule and evidence."""
     lines = [f"## {title}", "", intro]
@@ -336,7 +381,7 @@ def claims(records: Records, randoms: dict[str, float], stds: dict[str, float]) 
                 ("(c) The larger beta, the worse direct mixing gets (Fig. 5)", direct_claim_c(records)),
                 ("(d) Every direct variant is below EE_first_exp (Figs. 3 and 5)", direct_claim_d(records))]
     adaptive = [(f"Against {baseline}", adaptive_answer(records, baseline)) for baseline in ["ee_first_exp", "ee_interval"]]
-    return [*claim_section("Claims (paper Sec. 5.2, issue 13)", intro, sec_5_2), "",
+    return [*claim_section("Claims (paper Sec. 5.2, issue 13)", intro, sec_5_2), "", *imitation_time(records), "",
             *claim_section("Claims of Figs. 4 and 5 (paper Secs. 5.3-5.4, issue 14)",
                            "As above, on Hopper, Walker2d and HalfCheetah; ee_first_exp and ppo_gasil are the "
                            "Fig. 3 grid's runs, not run again.", figs_4_5), "",

@@ -173,6 +173,29 @@ def test_the_aggregate_is_normalised_by_ppo_gasil_so_ppo_below_random_loses_no_t
     assert ("Left out: HalfCheetah-v5 (ppo_gasil's mean final return is not above the random policy's" in fig3) != kept
 
 
+@pytest.mark.parametrize("gain, estimate", [(0.0, "0.50"), (1000.0, "1.00")])
+def test_ee_at_1m_is_set_beside_gasil_after_the_same_700k_steps_of_imitation(store, gain, estimate):
+    # ppo_gasil's return climbs 100 a 100k-step bin; ee_first_exp's is the same curve 300k later, plus gain: with
+    # no gain its exploration stage was only a delay (P = 0.5), with one it bought more than its steps.
+    for agent, shift in [("ppo_gasil", 0), ("ee_first_exp", 3)]:
+        write_cell(store, "Hopper-v5", agent, np.zeros(5))
+        for seed in results.SEEDS:
+            path = store / "Hopper-v5" / agent / f"seed{seed}.json"
+            record = json.loads(path.read_text())
+            returns = [100.0 * (i - shift) + seed + (gain if shift else 0.0) for i in range(10)]
+            record["curves"].update(episodic_return=returns, buffer_return_max=[r + 500.0 for r in returns])
+            path.write_text(json.dumps(record))
+    made, doc = make_doc(store)
+    assert made.returncode == 0, made.stderr
+    section = doc.split("## The same time in imitation: ee_first_exp at 1M beside ppo_gasil at 700k")[1].split("\n## ")[0]
+    assert "| task | buffer's best at 300k: ppo_gasil | ee_first_exp | return at 700k: ppo_gasil | ee_first_exp at " \
+           "1000k | P(ee_first_exp at 1000k > ppo_gasil at 700k) |" in section
+    # The bins ending at 300k (index 2), at 700k (index 6) and at 1M (index 9); seeds 1-5 add 1-5 (std 1.6).
+    assert (f"| Hopper-v5 | 703.0 ± 1.6 | {403.0 + gain:.1f} ± 1.6 | 603.0 ± 1.6 | {603.0 + gain:.1f} ± 1.6 | "
+            f"{estimate} [") in section
+    assert "| Walker2d-v5 | no runs of ppo_gasil and ee_first_exp | | | | |" in section
+
+
 @pytest.mark.parametrize("gasil_on_walker, answer", [
     (120.0, "yes"),  # every EE seed above every baseline seed
     (2000.0, "no"),  # GASIL above both EE agents on Walker2d: P(EE > GASIL) = 0
