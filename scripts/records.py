@@ -8,8 +8,9 @@ A run directory (named `{env}__{agent}__{seed}__{time}` by the agent scripts; th
 `OUT/{env}/{agent}/seed{seed}.json`, holds:
 - identity: agent, env, seed, and the run's flags (the TEXT tab's hyper-parameters);
 - curves: `charts/episodic_return` averaged over the episodes that end in each --bin steps (10,000 by
-  default; null for a bin with none), and, where the run logs them, `charts/nu` and
-  `charts/buffer_return_max` averaged per bin in the same way;
+  default; null for a bin with none), and, where the run logs them, `charts/nu`,
+  `charts/buffer_return_max` and `losses/entropy` (the policy's, a value per update) averaged per bin in the
+  same way;
 - final_return: the mean return of the episodes that end in the run's last 10% of steps (as
   scripts/plot.py computes it), with the count of those episodes;
 - eval_return and eval_episodes, where the run logs `eval/episodic_return` (the agent scripts' deterministic
@@ -37,7 +38,8 @@ import numpy as np
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
 RUN_NAME = re.compile(r"^(?P<env>.+?)__(?P<agent>.+)__(?P<seed>\d+)__\d+(?:_\d+)?$")
-CURVES = {"episodic_return": "charts/episodic_return", "nu": "charts/nu", "buffer_return_max": "charts/buffer_return_max"}
+CURVES = {"episodic_return": "charts/episodic_return", "nu": "charts/nu", "buffer_return_max": "charts/buffer_return_max",
+          "entropy": "losses/entropy"}
 
 
 def table_rows(text: str) -> dict[str, str]:

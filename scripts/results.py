@@ -354,6 +354,19 @@ def imitation_time(records: Records) -> list[str]:
         cells = [f"{v.mean():.1f} ± {v.std(ddof=1):.1f}" if len(v) > 1 else f"{v.mean():.1f}" for v in [*at_switch, y, x]]
         estimate = float(plot.probability_of_improvement(x, y)[0])
         lines.append(f"| {env} | " + " | ".join(cells) + f" | {with_ci(estimate, low, high, 2)} |")
+    lines += ["", "How wide each policy is: its entropy (`losses/entropy`, nats, of the Gaussian over the task's action "
+              f"dimensions), the mean of the bins ending at {SWITCH // 1000}k and at {STEPS // 1000}k, mean ± std over "
+              "the seeds. A policy's entropy moves only by its gradient here (no entropy bonus), and a wider one "
+              "pays more control cost (a term of every task's reward).", "",
+              f"| task | agent | entropy at {SWITCH // 1000}k | at {STEPS // 1000}k |", "|---|---|---|---|"]
+    for env in MAIN_TASKS:
+        for agent in plot.FIGURES["3"]:
+            group = [records[(env, agent, seed)] for seed in SEEDS if (env, agent, seed) in records]
+            if group and all("entropy" in r["curves"] for r in group):
+                ends = [np.array([r["curves"]["entropy"][end // r["bin_steps"] - 1] for r in group], dtype=float)
+                        for end in (SWITCH, STEPS)]
+                lines.append(f"| {env} | {agent} | " + " | ".join(
+                    f"{v.mean():.2f} ± {v.std(ddof=1):.2f}" if len(v) > 1 else f"{v.mean():.2f}" for v in ends) + " |")
     return lines
 
 

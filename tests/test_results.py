@@ -183,7 +183,8 @@ def test_ee_at_1m_is_set_beside_gasil_after_the_same_700k_steps_of_imitation(sto
             path = store / "Hopper-v5" / agent / f"seed{seed}.json"
             record = json.loads(path.read_text())
             returns = [100.0 * (i - shift) + seed + (gain if shift else 0.0) for i in range(10)]
-            record["curves"].update(episodic_return=returns, buffer_return_max=[r + 500.0 for r in returns])
+            record["curves"].update(episodic_return=returns, buffer_return_max=[r + 500.0 for r in returns],
+                                    entropy=[i + shift + seed / 10 for i in range(10)])
             path.write_text(json.dumps(record))
     made, doc = make_doc(store)
     assert made.returncode == 0, made.stderr
@@ -194,6 +195,8 @@ def test_ee_at_1m_is_set_beside_gasil_after_the_same_700k_steps_of_imitation(sto
     assert (f"| Hopper-v5 | 703.0 ± 1.6 | {403.0 + gain:.1f} ± 1.6 | 603.0 ± 1.6 | {603.0 + gain:.1f} ± 1.6 | "
             f"{estimate} [") in section
     assert "| Walker2d-v5 | no runs of ppo_gasil and ee_first_exp | | | | |" in section
+    assert "| task | agent | entropy at 300k | at 1000k |" in section  # the bins ending at 300k and 1M
+    assert "| Hopper-v5 | ppo_gasil | 2.30 ± 0.16 | 9.30 ± 0.16 |\n| Hopper-v5 | ee_first_exp | 5.30 ± 0.16 | 12.30 ± 0.16 |" in section
 
 
 @pytest.mark.parametrize("gasil_on_walker, answer", [

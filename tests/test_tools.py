@@ -442,6 +442,7 @@ def test_a_real_runs_record_holds_its_identity_curve_final_and_provenance_and_pl
     assert (record["agent"], record["env"], record["seed"], record["steps"]) == ("ppo", "Hopper-v5", 3, 2048)
     assert record["flags"]["num_steps"] == 512 and record["flags"]["episodic"] is True
     assert len(record["curves"]["episodic_return"]) == 4 and record["final_episodes"] > 0
+    assert len(record["curves"]["entropy"]) == 4 and all(e is not None for e in record["curves"]["entropy"])  # an update a bin
     assert record["eval_episodes"] == 10  # ppo.py's default evaluation after training, under its own tag
     assert len(record["provenance"]["commit"]) == 40 and record["provenance"]["torch"]
     assert record["resumes"] == []  # it ran through (test_reliability.py: a resumed one's)
