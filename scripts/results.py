@@ -299,7 +299,8 @@ def adaptive_answer(records: Records, baseline: str) -> tuple[str, str, list[str
     answer = pending(records, agents, MAIN_TASKS)
     lines = []
     if not answer:
-        x, y = (np.array([finals(records, env, agent) for env in MAIN_TASKS]).T for agent in agents)
+        # Tasks in plot.py's (sorted) order: the same resamples as its aggregate's, so the page shows one CI for this P.
+        x, y = (np.array([finals(records, env, agent) for env in sorted(MAIN_TASKS)]).T for agent in agents)
         estimate = float(plot.probability_of_improvement(x, y)[0])
         low, high = plot.bootstrap_ci(plot.probability_of_improvement, x, y)
         answer = "beats it" if low > 0.5 else "falls short of it" if high < 0.5 else "level: no difference shown"
@@ -320,6 +321,12 @@ def span_return(record: dict, end: int) -> float:
     size = record["bin_steps"]
     values = [v for v in record["curves"]["episodic_return"][(end - end // 10) // size:end // size] if v is not None]
     return float(np.mean(values)) if values else float("nan")
+
+
+def bin_ending_at(record: dict, name: str, end: int) -> float:
+    """A record's curve's value in the bin ending at step `end`; nan where the curve or the bin has none."""
+    value = record["curves"].get(name, [])[end // record["bin_steps"] - 1:][:1]
+    return float(value[0]) if value and value[0] is not None else float("nan")
 
 
 def imitation_time(records: Records) -> list[str]:
@@ -345,8 +352,7 @@ def imitation_time(records: Records) -> list[str]:
         if not gasil or not ee:
             lines.append(f"| {env} | no runs of " + " and ".join(a for a in runs if not runs[a][env]) + " | | | | |")
             continue
-        at_switch = [np.array([r["curves"]["buffer_return_max"][SWITCH // r["bin_steps"] - 1] for r in group],
-                              dtype=float) for group in (gasil, ee)]  # a bin with nothing logged (None) is nan
+        at_switch = [np.array([bin_ending_at(r, "buffer_return_max", SWITCH) for r in group]) for group in (gasil, ee)]
         x, y = np.array([span_return(r, STEPS) for r in ee])[:, None], np.array([span_return(r, steps) for r in gasil])[:, None]
         low = high = float("nan")
         if min(len(x), len(y)) >= plot.MIN_SEEDS_FOR_CI:
@@ -362,9 +368,8 @@ def imitation_time(records: Records) -> list[str]:
     for env in MAIN_TASKS:
         for agent in plot.FIGURES["3"]:
             group = [records[(env, agent, seed)] for seed in SEEDS if (env, agent, seed) in records]
-            if group and all("entropy" in r["curves"] for r in group):
-                ends = [np.array([r["curves"]["entropy"][end // r["bin_steps"] - 1] for r in group], dtype=float)
-                        for end in (SWITCH, STEPS)]
+            ends = [np.array([bin_ending_at(r, "entropy", end) for r in group]) for end in (SWITCH, STEPS)]
+            if group and not np.isnan(ends).all():
                 lines.append(f"| {env} | {agent} | " + " | ".join(
                     f"{v.mean():.2f} ± {v.std(ddof=1):.2f}" if len(v) > 1 else f"{v.mean():.2f}" for v in ends) + " |")
     return lines
@@ -383,7 +388,8 @@ def claims(records: Records, randoms: dict[str, float], stds: dict[str, float]) 
              "until every run the claim needs (its agents × tasks × seeds 1-5) is in, though its evidence shows what "
              "is in. P(A > B) is the probability of improvement on the task: the chance that a seed of A ends above "
              "a seed of B (ties half), with its 95% stratified-bootstrap CI (rliable, 2,000 resamples) where each "
-             "has 5 seeds.")
+             "has 5 seeds. Where an answer differs from the paper, [docs/discussion.md](discussion.md) (written by "
+             "hand, not made here) says what the runs show and what could explain it.")
     sec_5_2 = [("(a) EE beats PPO, PPO+RND and PPO+GASIL on Walker2d, Hopper and HalfCheetah", claim_a(records)),
                ("(b) EE is about GASIL's level on Swimmer", claim_b(records, randoms)),
                ("(c) Every agent fails on Ant and Humanoid", claim_c(records, randoms, stds)),

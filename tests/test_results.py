@@ -284,6 +284,19 @@ def test_issue_15s_question_is_answered_over_the_three_tasks_by_its_rule(store, 
         records, "ee_first_exp")[1], [])
 
 
+def test_the_page_shows_one_interval_for_adaptives_probability_of_improvement(store):
+    # Overlapping seeds on each task, so that the interval depends on which seeds the bootstrap draws.
+    finals = np.random.default_rng(0).normal(500.0, 100.0, size=(3, 3, 5))
+    for env, task_finals in zip(results.MAIN_TASKS, finals):
+        for agent, agent_finals in zip(["ee_adaptive", "ee_first_exp", "ppo_gasil"], task_finals):
+            write_cell(store, env, agent, agent_finals + (1000.0 if agent == "ppo_gasil" else 0.0))
+    made, doc = make_doc(store)
+    assert made.returncode == 0, made.stderr
+    answer = doc.split("- P(ee_adaptive > ee_first_exp) over the three tasks: ")[1].split(" (3 tasks")[0]
+    aggregate = doc.split("| P(improvement over ee_first_exp) | ee_adaptive | 3 × 5 vs 5 | ")[1].split(" 95% CI")[0]
+    assert answer == aggregate.replace(" | ", " ") and "[0." in answer
+
+
 def test_probability_of_improvement_is_rliables_ties_half():
     from rliable import metrics
 
