@@ -485,7 +485,41 @@ def progress(records: Records, grid: Grid) -> list[str]:
     return lines
 
 
-def grid_section(records: Records, name: str, grid: Grid, out: Path, random_path: Path) -> list[str]:
+LATE = 0.8  # issue 15's write-up: a seed of ee_adaptive that explores (nu > 0.5 in a bin) after 80% of its steps
+
+
+def late_exploration(records: Records, randoms: dict[str, float]) -> list[str]:
+    """Each ee_adaptive seed on the main tasks: how much of the run it explored, whether it went back to
+    exploring in the run's last 20%, and where it ended on the scale of 0 = the random policy, 1 = ee_first_exp's
+    mean there; then the mean of that score for the seeds that did and those that did not. A split made after
+    looking at the curves, to read them by: not a test."""
+    lines = ["", f"Each ee_adaptive seed: the share of its steps spent exploring (bins of nu > 0.5), whether it explored "
+             f"again after {LATE:.0%} of its steps, and its final return, also as (final - random) / (ee_first_exp's "
+             "mean final - random) on its task (1 is ee_first_exp's level). A split made after looking at the "
+             "curves, to read them by, not a test.", "",
+             f"| task | seed | steps exploring | explores after {int(LATE * STEPS) // 1000}k | final | on ee_first_exp's scale |",
+             "|---|---|---|---|---|---|"]
+    scores = {True: [], False: []}
+    for env in MAIN_TASKS:
+        reference = finals(records, env, "ee_first_exp")
+        for seed in SEEDS:
+            if (env, "ee_adaptive", seed) not in records or not reference.size:
+                continue
+            record = records[(env, "ee_adaptive", seed)]
+            nu = np.array(record["curves"]["nu"], dtype=float)
+            late = bool(np.nanmax(nu[int(LATE * len(nu)):]) > 0.5)
+            score = (record["final_return"] - randoms[env]) / (reference.mean() - randoms[env])
+            scores[late].append(score)
+            lines.append(f"| {env} | {seed} | {np.nanmean(nu > 0.5):.0%} | {'yes' if late else 'no'} | "
+                         f"{record['final_return']:.1f} | {score:.2f} |")
+    lines += [""] + [f"- Seeds that {'explore' if late else 'do not explore'} after {int(LATE * STEPS) // 1000}k: "
+                     + (f"{len(scores[late])}, mean score {np.mean(scores[late]):.2f}" if scores[late] else "none")
+                     for late in (True, False)]
+    return lines
+
+
+def grid_section(records: Records, name: str, grid: Grid, out: Path, random_path: Path,
+                 randoms: dict[str, float]) -> list[str]:
     """A grid's figure and tables, drawn by scripts/plot.py into out.parent/results/."""
     lines = ["", f"## {grid.title}", ""]
     done, total = runs_done(records, grid.agents, grid.tasks)
@@ -503,6 +537,7 @@ def grid_section(records: Records, name: str, grid: Grid, out: Path, random_path
         compared = [agent for agent in grid.agents if agent not in grid.baselines]
         lines += ["", "Per task, the probability of improvement (95% CI where each has 5 seeds):", ""]
         lines += improvement_table(records, grid.tasks, compared, grid.baselines)[1]
+        lines += late_exploration(records, randoms)
     return lines
 
 
@@ -533,7 +568,7 @@ def main() -> None:
         lines += progress(records, grid)
     lines += ["", *claims(records, randoms, stds)]
     for name, grid in GRIDS.items():
-        lines += grid_section(records, name, grid, args.out, args.random_returns)
+        lines += grid_section(records, name, grid, args.out, args.random_returns, randoms)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text("\n".join(lines) + "\n", encoding="utf-8")
     print(f"wrote {args.out}: {len(records)} runs of the grids, {left_out} other records left out")

@@ -297,6 +297,22 @@ def test_the_page_shows_one_interval_for_adaptives_probability_of_improvement(st
     assert answer == aggregate.replace(" | ", " ") and "[0." in answer
 
 
+def test_each_adaptive_seed_says_whether_it_explored_again_late_and_where_it_ended(store):
+    write_cell(store, "Hopper-v5", "ee_first_exp", [418.0] * 5)  # 400 above Hopper's random 18: the scale
+    stages = {1: [1, 1, 0, 0, 0, 0, 0, 0, 0, 0], 2: [1, 1, 0, 0, 0, 0, 0, 0, 1, 0], 3: [1, 0, 0, 0, 0, 0, 1, 1, 0, 0]}
+    for seed, nu in stages.items():  # seed 2 explores again after 800k; seed 3 explores again, before it
+        write_record(store, "Hopper-v5", "ee_adaptive", seed, {1: 818.0, 2: 218.0, 3: 418.0}[seed], nu=nu,
+                     steps=results.STEPS)
+    records, _ = results.load_records(store)
+    lines = results.late_exploration(records, {env: value for env, (value, _) in RANDOM.items()})
+    assert "| task | seed | steps exploring | explores after 800k | final | on ee_first_exp's scale |" in lines
+    assert "| Hopper-v5 | 1 | 20% | no | 818.0 | 2.00 |" in lines
+    assert "| Hopper-v5 | 2 | 30% | yes | 218.0 | 0.50 |" in lines
+    assert "| Hopper-v5 | 3 | 30% | no | 418.0 | 1.00 |" in lines
+    assert lines[-2:] == ["- Seeds that explore after 800k: 1, mean score 0.50",
+                          "- Seeds that do not explore after 800k: 2, mean score 1.50"]
+
+
 def test_probability_of_improvement_is_rliables_ties_half():
     from rliable import metrics
 
