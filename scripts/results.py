@@ -506,12 +506,14 @@ def late_exploration(records: Records, randoms: dict[str, float]) -> list[str]:
             if (env, "ee_adaptive", seed) not in records or not reference.size:
                 continue
             record = records[(env, "ee_adaptive", seed)]
-            nu = np.array(record["curves"]["nu"], dtype=float)
-            late = bool(np.nanmax(nu[int(LATE * len(nu)):]) > 0.5)
             score = (record["final_return"] - randoms[env]) / (reference.mean() - randoms[env])
-            scores[late].append(score)
-            lines.append(f"| {env} | {seed} | {np.nanmean(nu > 0.5):.0%} | {'yes' if late else 'no'} | "
-                         f"{record['final_return']:.1f} | {score:.2f} |")
+            stages = "- | -"  # a record without a nu curve: not in the split
+            if "nu" in record["curves"]:
+                nu = np.array(record["curves"]["nu"], dtype=float)
+                late = bool(np.nanmax(nu[int(LATE * len(nu)):]) > 0.5)
+                scores[late].append(score)
+                stages = f"{np.nanmean(nu > 0.5):.0%} | {'yes' if late else 'no'}"
+            lines.append(f"| {env} | {seed} | {stages} | {record['final_return']:.1f} | {score:.2f} |")
     lines += [""] + [f"- Seeds that {'explore' if late else 'do not explore'} after {int(LATE * STEPS) // 1000}k: "
                      + (f"{len(scores[late])}, mean score {np.mean(scores[late]):.2f}" if scores[late] else "none")
                      for late in (True, False)]
