@@ -96,9 +96,14 @@ def load_records(store: Path) -> tuple[Records, int]:
     return records, left_out
 
 
+def cell_records(records: Records, env: str, agent: str) -> list[dict]:
+    """The records of an agent's seeds on a task, in seed order."""
+    return [records[(env, agent, seed)] for seed in SEEDS if (env, agent, seed) in records]
+
+
 def finals(records: Records, env: str, agent: str) -> np.ndarray:
     """The final returns of an agent's seeds on a task, in seed order."""
-    return np.array([records[(env, agent, seed)]["final_return"] for seed in SEEDS if (env, agent, seed) in records])
+    return np.array([record["final_return"] for record in cell_records(records, env, agent)])
 
 
 def runs_done(records: Records, agents: list[str], tasks: list[str]) -> tuple[int, int]:
@@ -119,17 +124,26 @@ def with_ci(estimate: float, low: float, high: float, digits: int) -> str:
     return f"{estimate:.{digits}f} {ci}"
 
 
+def mean_std(values: np.ndarray, digits: int) -> str:
+    """mean ± std (ddof 1) over seeds; the mean alone for one seed."""
+    return f"{values.mean():.{digits}f} ± {values.std(ddof=1):.{digits}f}" if len(values) > 1 else f"{values.mean():.{digits}f}"
+
+
+def probability_with_ci(x: np.ndarray, y: np.ndarray) -> tuple[float, float, float]:
+    """P(a seed of x ends above a seed of y) on one task (x, y: (seeds, 1)), with its 95% stratified-bootstrap CI
+    where each has 5 seeds (else nan)."""
+    low = high = float("nan")
+    if min(len(x), len(y)) >= plot.MIN_SEEDS_FOR_CI:
+        low, high = plot.bootstrap_ci(plot.probability_of_improvement, x, y)
+    return float(plot.probability_of_improvement(x, y)[0]), low, high
+
+
 def improvement(records: Records, env: str, agent: str, baseline: str) -> tuple[float, float, float] | None:
     """P(a seed of agent ends above a seed of baseline) on the task (plot.py's probability of improvement on one
     task: ties half), with its 95% stratified-bootstrap CI where each has 5 seeds (else nan); None without runs
     of both."""
     x, y = finals(records, env, agent)[:, None], finals(records, env, baseline)[:, None]
-    if not x.size or not y.size:
-        return None
-    low = high = float("nan")
-    if min(len(x), len(y)) >= plot.MIN_SEEDS_FOR_CI:
-        low, high = plot.bootstrap_ci(plot.probability_of_improvement, x, y)
-    return float(plot.probability_of_improvement(x, y)[0]), low, high
+    return probability_with_ci(x, y) if x.size and y.size else None
 
 
 def improvement_table(records: Records, tasks: list[str], agents: list[str], baselines: list[str]) -> tuple[list, list]:
@@ -345,8 +359,7 @@ def imitation_time(records: Records) -> list[str]:
              f"| task | buffer's best at {SWITCH // 1000}k: ppo_gasil | ee_first_exp | return at {steps // 1000}k: "
              f"ppo_gasil | ee_first_exp at {STEPS // 1000}k | P(ee_first_exp at {STEPS // 1000}k > ppo_gasil at "
              f"{steps // 1000}k) |", "|---|---|---|---|---|---|"]
-    runs = {agent: {env: [records[(env, agent, seed)] for seed in SEEDS if (env, agent, seed) in records]
-                    for env in MAIN_TASKS} for agent in ["ppo_gasil", "ee_first_exp"]}
+    runs = {agent: {env: cell_records(records, env, agent) for env in MAIN_TASKS} for agent in ["ppo_gasil", "ee_first_exp"]}
     for env in MAIN_TASKS:
         gasil, ee = runs["ppo_gasil"][env], runs["ee_first_exp"][env]
         if not gasil or not ee:
@@ -354,12 +367,8 @@ def imitation_time(records: Records) -> list[str]:
             continue
         at_switch = [np.array([bin_ending_at(r, "buffer_return_max", SWITCH) for r in group]) for group in (gasil, ee)]
         x, y = np.array([span_return(r, STEPS) for r in ee])[:, None], np.array([span_return(r, steps) for r in gasil])[:, None]
-        low = high = float("nan")
-        if min(len(x), len(y)) >= plot.MIN_SEEDS_FOR_CI:
-            low, high = plot.bootstrap_ci(plot.probability_of_improvement, x, y)
-        cells = [f"{v.mean():.1f} ± {v.std(ddof=1):.1f}" if len(v) > 1 else f"{v.mean():.1f}" for v in [*at_switch, y, x]]
-        estimate = float(plot.probability_of_improvement(x, y)[0])
-        lines.append(f"| {env} | " + " | ".join(cells) + f" | {with_ci(estimate, low, high, 2)} |")
+        cells = [mean_std(v, 1) for v in [*at_switch, y, x]]
+        lines.append(f"| {env} | " + " | ".join(cells) + f" | {with_ci(*probability_with_ci(x, y), 2)} |")
     lines += ["", "How wide each policy is: its entropy (`losses/entropy`, nats, of the Gaussian over the task's action "
               f"dimensions), the mean of the bins ending at {SWITCH // 1000}k and at {STEPS // 1000}k, mean ± std over "
               "the seeds. A policy's entropy moves only by its gradient here (no entropy bonus), and a wider one "
@@ -367,11 +376,10 @@ def imitation_time(records: Records) -> list[str]:
               f"| task | agent | entropy at {SWITCH // 1000}k | at {STEPS // 1000}k |", "|---|---|---|---|"]
     for env in MAIN_TASKS:
         for agent in plot.FIGURES["3"]:
-            group = [records[(env, agent, seed)] for seed in SEEDS if (env, agent, seed) in records]
+            group = cell_records(records, env, agent)
             ends = [np.array([bin_ending_at(r, "entropy", end) for r in group]) for end in (SWITCH, STEPS)]
             if group and not np.isnan(ends).all():
-                lines.append(f"| {env} | {agent} | " + " | ".join(
-                    f"{v.mean():.2f} ± {v.std(ddof=1):.2f}" if len(v) > 1 else f"{v.mean():.2f}" for v in ends) + " |")
+                lines.append(f"| {env} | {agent} | " + " | ".join(mean_std(v, 2) for v in ends) + " |")
     return lines
 
 
