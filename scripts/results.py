@@ -327,9 +327,6 @@ def adaptive_answer(records: Records, baseline: str) -> tuple[str, str, list[str
     return answer, rule, lines
 
 
-SWITCH = 300_000  # ee_first_exp's exploration stage: ee_ppo.py's --explore-steps default (the paper's 3e5)
-
-
 def span_return(record: dict, end: int) -> float:
     """The mean of a run's episodic-return bins over the last 10% of its first `end` steps (nan with none)."""
     size = record["bin_steps"]
@@ -344,19 +341,27 @@ def bin_ending_at(record: dict, name: str, end: int) -> float:
 
 
 def imitation_time(records: Records) -> list[str]:
-    """ee_first_exp after its 700k steps of imitation beside ppo_gasil after the same 700k: did the exploration
-    stage pay for the steps it took from imitation? With the buffer's best at the switch, a table per main task."""
-    steps = STEPS - SWITCH
-    lines = ["## The same time in imitation: ee_first_exp at 1M beside ppo_gasil at 700k", "",
-             f"Why claim (a) falls as it does. ee_first_exp explores for its first {SWITCH:,} steps and imitates for "
+    """ee_first_exp after its imitation stage beside ppo_gasil after the same number of steps: did the exploration
+    stage pay for the steps it took from imitation? With the buffer's best at the switch, a table per main task.
+    The switch is the runs' own --explore-steps, so the table follows them if the default changes."""
+    stages = {r["flags"]["explore_steps"] for env in MAIN_TASKS for r in cell_records(records, env, "ee_first_exp")}
+    if len(stages) > 1:
+        raise SystemExit(f"error: ee_first_exp's runs on the main tasks explore for different numbers of steps "
+                         f"({', '.join(map(str, sorted(stages)))}); the same-imitation-time table needs one")
+    if not stages:
+        return ["## The same time in imitation: ee_first_exp beside ppo_gasil", "", "No runs of ee_first_exp yet."]
+    (switch,) = stages
+    steps = STEPS - switch
+    lines = [f"## The same time in imitation: ee_first_exp at 1M beside ppo_gasil at {steps // 1000}k", "",
+             f"Why claim (a) falls as it does. ee_first_exp explores for its first {switch:,} steps and imitates for "
              f"the other {steps:,}; ppo_gasil imitates from its first step. Were the exploration stage only a delay, "
              f"ee_first_exp at {STEPS:,} would be at ppo_gasil's level at {steps:,} (P near 0.5); above it, exploring "
              "bought more than the steps it cost. The buffer's best (`charts/buffer_return_max`: the external "
-             f"return of the best episode in the top-k buffer, in the bin ending at {SWITCH:,}) says which filled the "
+             f"return of the best episode in the top-k buffer, in the bin ending at {switch:,}) says which filled the "
              "buffer better in those first steps. A return here is the mean of the records' 10k-step bins of "
              "`charts/episodic_return` over the span's last 10% (each bin the mean of its episodes), mean ± std over "
              "the seeds; P(A > B) as in the claims, with its 95% CI (rliable) where each has 5 seeds.", "",
-             f"| task | buffer's best at {SWITCH // 1000}k: ppo_gasil | ee_first_exp | return at {steps // 1000}k: "
+             f"| task | buffer's best at {switch // 1000}k: ppo_gasil | ee_first_exp | return at {steps // 1000}k: "
              f"ppo_gasil | ee_first_exp at {STEPS // 1000}k | P(ee_first_exp at {STEPS // 1000}k > ppo_gasil at "
              f"{steps // 1000}k) |", "|---|---|---|---|---|---|"]
     runs = {agent: {env: cell_records(records, env, agent) for env in MAIN_TASKS} for agent in ["ppo_gasil", "ee_first_exp"]}
@@ -365,19 +370,19 @@ def imitation_time(records: Records) -> list[str]:
         if not gasil or not ee:
             lines.append(f"| {env} | no runs of " + " and ".join(a for a in runs if not runs[a][env]) + " | | | | |")
             continue
-        at_switch = [np.array([bin_ending_at(r, "buffer_return_max", SWITCH) for r in group]) for group in (gasil, ee)]
+        at_switch = [np.array([bin_ending_at(r, "buffer_return_max", switch) for r in group]) for group in (gasil, ee)]
         x, y = np.array([span_return(r, STEPS) for r in ee])[:, None], np.array([span_return(r, steps) for r in gasil])[:, None]
         cells = [mean_std(v, 1) for v in [*at_switch, y, x]]
         lines.append(f"| {env} | " + " | ".join(cells) + f" | {with_ci(*probability_with_ci(x, y), 2)} |")
     lines += ["", "How wide each policy is: its entropy (`losses/entropy`, nats, of the Gaussian over the task's action "
-              f"dimensions), the mean of the bins ending at {SWITCH // 1000}k and at {STEPS // 1000}k, mean ± std over "
+              f"dimensions), the mean of the bins ending at {switch // 1000}k and at {STEPS // 1000}k, mean ± std over "
               "the seeds. A policy's entropy moves only by its gradient here (no entropy bonus), and a wider one "
               "pays more control cost (a term of every task's reward).", "",
-              f"| task | agent | entropy at {SWITCH // 1000}k | at {STEPS // 1000}k |", "|---|---|---|---|"]
-    for env in MAIN_TASKS:
-        for agent in plot.FIGURES["3"]:
+              f"| task | agent | entropy at {switch // 1000}k | at {STEPS // 1000}k |", "|---|---|---|---|"]
+    for env in MAIN_TASKS:  # Fig. 4's ablations too: is EE's width in imitation RND's, or imitation's?
+        for agent in plot.FIGURES["3"] + plot.FIGURES["4"][1:]:
             group = cell_records(records, env, agent)
-            ends = [np.array([bin_ending_at(r, "entropy", end) for r in group]) for end in (SWITCH, STEPS)]
+            ends = [np.array([bin_ending_at(r, "entropy", end) for r in group]) for end in (switch, STEPS)]
             if group and not np.isnan(ends).all():
                 lines.append(f"| {env} | {agent} | " + " | ".join(mean_std(v, 2) for v in ends) + " |")
     return lines

@@ -177,7 +177,7 @@ def test_the_aggregate_is_normalised_by_ppo_gasil_so_ppo_below_random_loses_no_t
 def test_ee_at_1m_is_set_beside_gasil_after_the_same_700k_steps_of_imitation(store, gain, estimate):
     # ppo_gasil's return climbs 100 a 100k-step bin; ee_first_exp's is the same curve 300k later, plus gain: with
     # no gain its exploration stage was only a delay (P = 0.5), with one it bought more than its steps.
-    for agent, shift in [("ppo_gasil", 0), ("ee_first_exp", 3)]:
+    for agent, shift in [("ppo_gasil", 0), ("ee_first_exp", 3), ("ee_no_exp", 3)]:  # ee_no_exp: in the entropy table
         write_cell(store, "Hopper-v5", agent, np.zeros(5))
         for seed in results.SEEDS:
             path = store / "Hopper-v5" / agent / f"seed{seed}.json"
@@ -196,7 +196,29 @@ def test_ee_at_1m_is_set_beside_gasil_after_the_same_700k_steps_of_imitation(sto
             f"{estimate} [") in section
     assert "| Walker2d-v5 | no runs of ppo_gasil and ee_first_exp | | | | |" in section
     assert "| task | agent | entropy at 300k | at 1000k |" in section  # the bins ending at 300k and 1M
-    assert "| Hopper-v5 | ppo_gasil | 2.30 ± 0.16 | 9.30 ± 0.16 |\n| Hopper-v5 | ee_first_exp | 5.30 ± 0.16 | 12.30 ± 0.16 |" in section
+    assert ("| Hopper-v5 | ppo_gasil | 2.30 ± 0.16 | 9.30 ± 0.16 |\n| Hopper-v5 | ee_first_exp | 5.30 ± 0.16 | 12.30 ± 0.16 |"
+            "\n| Hopper-v5 | ee_no_exp | 5.30 ± 0.16 | 12.30 ± 0.16 |\n") in section
+
+
+def test_the_same_imitation_time_comes_from_the_runs_explore_steps_and_mixed_stages_stop_with_a_clear_error(store):
+    write_cell(store, "Hopper-v5", "ppo_gasil", np.zeros(5))
+    write_cell(store, "Hopper-v5", "ee_first_exp", np.zeros(5))
+    for seed in results.SEEDS:
+        path = store / "Hopper-v5" / "ee_first_exp" / f"seed{seed}.json"
+        record = json.loads(path.read_text())
+        record["flags"]["explore_steps"] = 200_000 if seed < 5 else 400_000
+        path.write_text(json.dumps(record))
+    made, _ = make_doc(store)
+    assert made.returncode == 1 and made.stderr.strip().splitlines()[-1] == (
+        "error: ee_first_exp's runs on the main tasks explore for different numbers of steps (200000, 400000); "
+        "the same-imitation-time table needs one")
+    record["flags"]["explore_steps"] = 200_000  # seed 5 now explores as long as the others
+    path.write_text(json.dumps(record))
+    made, doc = make_doc(store)
+    assert made.returncode == 0, made.stderr
+    assert "## The same time in imitation: ee_first_exp at 1M beside ppo_gasil at 800k" in doc
+    assert "| task | buffer's best at 200k: ppo_gasil | ee_first_exp | return at 800k: ppo_gasil |" in doc
+    assert "| task | agent | entropy at 200k | at 1000k |" in doc
 
 
 @pytest.mark.parametrize("gasil_on_walker, answer", [
