@@ -341,39 +341,44 @@ def bin_ending_at(record: dict, name: str, end: int) -> float:
 
 
 def imitation_time(records: Records) -> list[str]:
-    """ee_first_exp after its imitation stage beside ppo_gasil after the same number of steps: did the exploration
-    stage pay for the steps it took from imitation? With the buffer's best at the switch, a table per main task.
-    The switch is the runs' own --explore-steps, so the table follows them if the default changes."""
-    stages = {r["flags"]["explore_steps"] for env in MAIN_TASKS for r in cell_records(records, env, "ee_first_exp")}
+    """ee_first_exp (and Fig. 4's ablations) after their imitation stage beside ppo_gasil after the same number of
+    steps: did the exploration stage pay for the steps it took from imitation? With the buffer's best at the
+    switch, rows per main task. The switch is the runs' own --explore-steps, so the table follows a changed default."""
+    stages = {r["flags"]["explore_steps"] for env in MAIN_TASKS for agent in ABLATIONS
+              for r in cell_records(records, env, agent)}
     if len(stages) > 1:
-        raise SystemExit(f"error: ee_first_exp's runs on the main tasks explore for different numbers of steps "
+        raise SystemExit(f"error: the staged EE runs on the main tasks explore for different numbers of steps "
                          f"({', '.join(map(str, sorted(stages)))}); the same-imitation-time table needs one")
     if not stages:
-        return ["## The same time in imitation: ee_first_exp beside ppo_gasil", "", "No runs of ee_first_exp yet."]
+        return ["## The same time in imitation: EE beside ppo_gasil", "", "No runs of ee_first_exp yet."]
     (switch,) = stages
     steps = STEPS - switch
-    lines = [f"## The same time in imitation: ee_first_exp at 1M beside ppo_gasil at {steps // 1000}k", "",
+    lines = [f"## The same time in imitation: EE at 1M beside ppo_gasil at {steps // 1000}k", "",
              f"Why claim (a) falls as it does. ee_first_exp explores for its first {switch:,} steps and imitates for "
              f"the other {steps:,}; ppo_gasil imitates from its first step. Were the exploration stage only a delay, "
              f"ee_first_exp at {STEPS:,} would be at ppo_gasil's level at {steps:,} (P near 0.5); above it, exploring "
-             "bought more than the steps it cost. The buffer's best (`charts/buffer_return_max`: the external "
-             f"return of the best episode in the top-k buffer, in the bin ending at {switch:,}) says which filled the "
-             "buffer better in those first steps. A return here is the mean of the records' 10k-step bins of "
-             "`charts/episodic_return` over the span's last 10% (each bin the mean of its episodes), mean ± std over "
-             "the seeds; P(A > B) as in the claims, with its 95% CI (rliable) where each has 5 seeds.", "",
-             f"| task | buffer's best at {switch // 1000}k: ppo_gasil | ee_first_exp | return at {steps // 1000}k: "
-             f"ppo_gasil | ee_first_exp at {STEPS // 1000}k | P(ee_first_exp at {STEPS // 1000}k > ppo_gasil at "
-             f"{steps // 1000}k) |", "|---|---|---|---|---|---|"]
-    runs = {agent: {env: cell_records(records, env, agent) for env in MAIN_TASKS} for agent in ["ppo_gasil", "ee_first_exp"]}
+             "bought more than the steps it cost. Fig. 4's ablations explore as long without RND (ee_no_exp: r_ext "
+             "alone; ee_random_exp: uniformly random actions) and imitate as ee_first_exp does: beside it, they say "
+             "how much of what the stage bought is RND's. The buffer's best (`charts/buffer_return_max`: the "
+             f"external return of the best episode in the top-k buffer, in the bin ending at {switch:,}) says which "
+             "filled the buffer better in those first steps. A return here is the mean of the records' 10k-step bins "
+             "of `charts/episodic_return` over the span's last 10% (each bin the mean of its episodes), mean ± std "
+             "over the seeds; P(A > B) as in the claims, with its 95% CI (rliable) where each has 5 seeds.", "",
+             f"| task | agent | buffer's best at {switch // 1000}k | return after {steps // 1000}k steps of imitation "
+             f"(ppo_gasil: at {steps // 1000}k; EE: at {STEPS // 1000}k) | P(> ppo_gasil at {steps // 1000}k) |",
+             "|---|---|---|---|---|"]
     for env in MAIN_TASKS:
-        gasil, ee = runs["ppo_gasil"][env], runs["ee_first_exp"][env]
-        if not gasil or not ee:
-            lines.append(f"| {env} | no runs of " + " and ".join(a for a in runs if not runs[a][env]) + " | | | | |")
-            continue
-        at_switch = [np.array([bin_ending_at(r, "buffer_return_max", switch) for r in group]) for group in (gasil, ee)]
-        x, y = np.array([span_return(r, STEPS) for r in ee])[:, None], np.array([span_return(r, steps) for r in gasil])[:, None]
-        cells = [mean_std(v, 1) for v in [*at_switch, y, x]]
-        lines.append(f"| {env} | " + " | ".join(cells) + f" | {with_ci(*probability_with_ci(x, y), 2)} |")
+        gasil = cell_records(records, env, "ppo_gasil")
+        gasil_return = np.array([span_return(r, steps) for r in gasil])[:, None]
+        for agent, group, end in [("ppo_gasil", gasil, steps)] + [(a, cell_records(records, env, a), STEPS)
+                                                                  for a in ABLATIONS]:
+            if not group:
+                continue
+            at_switch = np.array([bin_ending_at(r, "buffer_return_max", switch) for r in group])
+            agent_return = np.array([span_return(r, end) for r in group])[:, None]
+            against = ("—" if agent == "ppo_gasil" else "no runs of ppo_gasil" if not gasil else
+                       with_ci(*probability_with_ci(agent_return, gasil_return), 2))
+            lines.append(f"| {env} | {agent} | {mean_std(at_switch, 1)} | {mean_std(agent_return[:, 0], 1)} | {against} |")
     lines += ["", "How wide each policy is: its entropy (`losses/entropy`, nats, of the Gaussian over the task's action "
               f"dimensions), the mean of the bins ending at {switch // 1000}k and at {STEPS // 1000}k, mean ± std over "
               "the seeds. A policy's entropy moves only by its gradient here (no entropy bonus), and a wider one "

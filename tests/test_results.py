@@ -188,13 +188,14 @@ def test_ee_at_1m_is_set_beside_gasil_after_the_same_700k_steps_of_imitation(sto
             path.write_text(json.dumps(record))
     made, doc = make_doc(store)
     assert made.returncode == 0, made.stderr
-    section = doc.split("## The same time in imitation: ee_first_exp at 1M beside ppo_gasil at 700k")[1].split("\n## ")[0]
-    assert "| task | buffer's best at 300k: ppo_gasil | ee_first_exp | return at 700k: ppo_gasil | ee_first_exp at " \
-           "1000k | P(ee_first_exp at 1000k > ppo_gasil at 700k) |" in section
+    section = doc.split("## The same time in imitation: EE at 1M beside ppo_gasil at 700k")[1].split("\n## ")[0]
+    assert "| task | agent | buffer's best at 300k | return after 700k steps of imitation (ppo_gasil: at 700k; EE: " \
+           "at 1000k) | P(> ppo_gasil at 700k) |" in section
     # The bins ending at 300k (index 2), at 700k (index 6) and at 1M (index 9); seeds 1-5 add 1-5 (std 1.6).
-    assert (f"| Hopper-v5 | 703.0 ± 1.6 | {403.0 + gain:.1f} ± 1.6 | 603.0 ± 1.6 | {603.0 + gain:.1f} ± 1.6 | "
-            f"{estimate} [") in section
-    assert "| Walker2d-v5 | no runs of ppo_gasil and ee_first_exp | | | | |" in section
+    assert (f"| Hopper-v5 | ppo_gasil | 703.0 ± 1.6 | 603.0 ± 1.6 | — |\n"
+            f"| Hopper-v5 | ee_first_exp | {403.0 + gain:.1f} ± 1.6 | {603.0 + gain:.1f} ± 1.6 | {estimate} [") in section
+    assert f"| Hopper-v5 | ee_no_exp | {403.0 + gain:.1f} ± 1.6 | {603.0 + gain:.1f} ± 1.6 | {estimate} [" in section
+    assert "| Walker2d-v5 |" not in section.split("How wide")[0]  # no runs there: no rows
     assert "| task | agent | entropy at 300k | at 1000k |" in section  # the bins ending at 300k and 1M
     assert ("| Hopper-v5 | ppo_gasil | 2.30 ± 0.16 | 9.30 ± 0.16 |\n| Hopper-v5 | ee_first_exp | 5.30 ± 0.16 | 12.30 ± 0.16 |"
             "\n| Hopper-v5 | ee_no_exp | 5.30 ± 0.16 | 12.30 ± 0.16 |\n") in section
@@ -210,14 +211,14 @@ def test_the_same_imitation_time_comes_from_the_runs_explore_steps_and_mixed_sta
         path.write_text(json.dumps(record))
     made, _ = make_doc(store)
     assert made.returncode == 1 and made.stderr.strip().splitlines()[-1] == (
-        "error: ee_first_exp's runs on the main tasks explore for different numbers of steps (200000, 400000); "
+        "error: the staged EE runs on the main tasks explore for different numbers of steps (200000, 400000); "
         "the same-imitation-time table needs one")
     record["flags"]["explore_steps"] = 200_000  # seed 5 now explores as long as the others
     path.write_text(json.dumps(record))
     made, doc = make_doc(store)
     assert made.returncode == 0, made.stderr
-    assert "## The same time in imitation: ee_first_exp at 1M beside ppo_gasil at 800k" in doc
-    assert "| task | buffer's best at 200k: ppo_gasil | ee_first_exp | return at 800k: ppo_gasil |" in doc
+    assert "## The same time in imitation: EE at 1M beside ppo_gasil at 800k" in doc
+    assert "| task | agent | buffer's best at 200k | return after 800k steps of imitation (ppo_gasil: at 800k;" in doc
     assert "| task | agent | entropy at 200k | at 1000k |" in doc
 
 
