@@ -382,14 +382,17 @@ def imitation_time(records: Records) -> list[str]:
     lines += ["", "How wide each policy is: its entropy (`losses/entropy`, nats, of the Gaussian over the task's action "
               f"dimensions), the mean of the bins ending at {switch // 1000}k and at {STEPS // 1000}k, mean ± std over "
               "the seeds. A policy's entropy moves only by its gradient here (no entropy bonus), and a wider one "
-              "pays more control cost (a term of every task's reward).", "",
+              "pays more control cost (a term of every task's reward). `none logged`: no policy update in that bin "
+              "(ee_random_exp's policy does not train while its actions are random, so it starts imitating at its "
+              "first width, a std of 1 a joint).", "",
               f"| task | agent | entropy at {switch // 1000}k | at {STEPS // 1000}k |", "|---|---|---|---|"]
     for env in MAIN_TASKS:  # Fig. 4's ablations too: is EE's width in imitation RND's, or imitation's?
         for agent in plot.FIGURES["3"] + plot.FIGURES["4"][1:]:
             group = cell_records(records, env, agent)
             ends = [np.array([bin_ending_at(r, "entropy", end) for r in group]) for end in (switch, STEPS)]
             if group and not np.isnan(ends).all():
-                lines.append(f"| {env} | {agent} | " + " | ".join(mean_std(v, 2) for v in ends) + " |")
+                lines.append(f"| {env} | {agent} | " + " | ".join("none logged" if np.isnan(v).all() else mean_std(v, 2)
+                                                                for v in ends) + " |")
     return lines
 
 

@@ -177,14 +177,15 @@ def test_the_aggregate_is_normalised_by_ppo_gasil_so_ppo_below_random_loses_no_t
 def test_ee_at_1m_is_set_beside_gasil_after_the_same_700k_steps_of_imitation(store, gain, estimate):
     # ppo_gasil's return climbs 100 a 100k-step bin; ee_first_exp's is the same curve 300k later, plus gain: with
     # no gain its exploration stage was only a delay (P = 0.5), with one it bought more than its steps.
-    for agent, shift in [("ppo_gasil", 0), ("ee_first_exp", 3), ("ee_no_exp", 3)]:  # ee_no_exp: in the entropy table
+    for agent, shift in [("ppo_gasil", 0), ("ee_first_exp", 3), ("ee_no_exp", 3), ("ee_random_exp", 3)]:
         write_cell(store, "Hopper-v5", agent, np.zeros(5))
         for seed in results.SEEDS:
             path = store / "Hopper-v5" / agent / f"seed{seed}.json"
             record = json.loads(path.read_text())
             returns = [100.0 * (i - shift) + seed + (gain if shift else 0.0) for i in range(10)]
             record["curves"].update(episodic_return=returns, buffer_return_max=[r + 500.0 for r in returns],
-                                    entropy=[i + shift + seed / 10 for i in range(10)])
+                                    entropy=[None if agent == "ee_random_exp" and i < 3 else i + shift + seed / 10
+                                             for i in range(10)])  # random actions while exploring: no updates
             path.write_text(json.dumps(record))
     made, doc = make_doc(store)
     assert made.returncode == 0, made.stderr
@@ -198,7 +199,8 @@ def test_ee_at_1m_is_set_beside_gasil_after_the_same_700k_steps_of_imitation(sto
     assert "| Walker2d-v5 |" not in section.split("How wide")[0]  # no runs there: no rows
     assert "| task | agent | entropy at 300k | at 1000k |" in section  # the bins ending at 300k and 1M
     assert ("| Hopper-v5 | ppo_gasil | 2.30 ± 0.16 | 9.30 ± 0.16 |\n| Hopper-v5 | ee_first_exp | 5.30 ± 0.16 | 12.30 ± 0.16 |"
-            "\n| Hopper-v5 | ee_no_exp | 5.30 ± 0.16 | 12.30 ± 0.16 |\n") in section
+            "\n| Hopper-v5 | ee_no_exp | 5.30 ± 0.16 | 12.30 ± 0.16 |\n| Hopper-v5 | ee_random_exp | none logged | "
+            "12.30 ± 0.16 |\n") in section
 
 
 def test_the_same_imitation_time_comes_from_the_runs_explore_steps_and_mixed_stages_stop_with_a_clear_error(store):
