@@ -177,7 +177,8 @@ def test_the_aggregate_is_normalised_by_ppo_gasil_so_ppo_below_random_loses_no_t
 def test_ee_at_1m_is_set_beside_gasil_after_the_same_700k_steps_of_imitation(store, gain, estimate):
     # ppo_gasil's return climbs 100 a 100k-step bin; ee_first_exp's is the same curve 300k later, plus gain: with
     # no gain its exploration stage was only a delay (P = 0.5), with one it bought more than its steps.
-    for agent, shift in [("ppo_gasil", 0), ("ee_first_exp", 3), ("ee_no_exp", 3), ("ee_random_exp", 3)]:
+    for agent, shift in [("ppo_gasil", 0), ("ee_first_exp", 3), ("ee_no_exp", 3), ("ee_random_exp", 3),
+                         ("direct_b1", 0)]:
         write_cell(store, "Hopper-v5", agent, np.zeros(5))
         for seed in results.SEEDS:
             path = store / "Hopper-v5" / agent / f"seed{seed}.json"
@@ -200,7 +201,7 @@ def test_ee_at_1m_is_set_beside_gasil_after_the_same_700k_steps_of_imitation(sto
     assert "| task | agent | entropy at 300k | at 1000k |" in section  # the bins ending at 300k and 1M
     assert ("| Hopper-v5 | ppo_gasil | 2.30 ± 0.16 | 9.30 ± 0.16 |\n| Hopper-v5 | ee_first_exp | 5.30 ± 0.16 | 12.30 ± 0.16 |"
             "\n| Hopper-v5 | ee_no_exp | 5.30 ± 0.16 | 12.30 ± 0.16 |\n| Hopper-v5 | ee_random_exp | none logged | "
-            "12.30 ± 0.16 |\n") in section
+            "12.30 ± 0.16 |\n| Hopper-v5 | direct_b1 | 2.30 ± 0.16 | 9.30 ± 0.16 |\n") in section
 
 
 def test_the_same_imitation_time_comes_from_the_runs_explore_steps_and_mixed_stages_stop_with_a_clear_error(store):
