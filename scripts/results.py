@@ -387,7 +387,7 @@ def imitation_time(records: Records) -> list[str]:
               "first width, a std of 1 a joint).", "",
               f"| task | agent | entropy at {switch // 1000}k | at {STEPS // 1000}k |", "|---|---|---|---|"]
     for env in MAIN_TASKS:  # Figs. 4 and 5's agents too: is EE's width in imitation RND's, or its reward's?
-        for agent in plot.FIGURES["3"] + plot.FIGURES["4"][1:] + plot.FIGURES["5"][1:]:
+        for agent in dict.fromkeys(plot.FIGURES["3"] + plot.FIGURES["4"] + plot.FIGURES["5"]):  # each agent once
             group = cell_records(records, env, agent)
             ends = [np.array([bin_ending_at(r, "entropy", end) for r in group]) for end in (switch, STEPS)]
             if group and not np.isnan(ends).all():
