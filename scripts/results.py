@@ -17,6 +17,8 @@ tables next to --out (results/{grid}.png, .md, .csv), the across-task scores nor
   unclear by the rule stated beside it, from the numbers present, and `pending (k of n runs)` until every run
   the claim needs is in; then issue 15's question (does ee_adaptive match ee_first_exp and ee_interval?) the
   same way;
+- each agent's final policy taking its mean action (the scripts' deterministic evaluation) beside its training
+  return, with P(> ppo_gasil) by evaluation: whether an answer hangs on how wide each policy is;
 - each grid's figure and plot.py's tables; for the adaptive grid, also its probability of improvement
   over ee_first_exp and ee_interval task by task.
 """
@@ -396,6 +398,39 @@ def imitation_time(records: Records) -> list[str]:
     return lines
 
 
+def evaluation(records: Records) -> list[str]:
+    """Each agent's final policy taking its mean action: the scripts' deterministic evaluation after training beside
+    its training episodes' final return, and P(> ppo_gasil) by evaluation, on every task of the grids. The claims
+    are answered on training returns, as the paper's curves are drawn, and those pay for a policy's width (the
+    entropy table, above, has the agents ending nats apart): would an answer move on the policy's mean?"""
+    lines = ["## The final policy's mean action: deterministic evaluation", "",
+             "Each run ends with `--eval-episodes` (10) episodes of its final policy taking its mean action, no "
+             "sampling (the agent scripts' evaluation after training, from seeds 10,000 + i). The claims above read "
+             "the training episodes, whose return pays for the policy's width: its sampled actions' noise and their "
+             "control cost. Here, per seed the mean return of its evaluation episodes, mean ± std over the seeds "
+             "evaluated, beside the final return of the same seeds' training; P(> ppo_gasil) compares evaluations, "
+             "with its 95% CI (rliable) where each has 5 seeds evaluated. `not evaluated`: records of runs made "
+             "before the scripts evaluated.", "",
+             "| task | agent | seeds evaluated | final return (training) | evaluation (mean action) | "
+             "P(> ppo_gasil), evaluation |", "|---|---|---|---|---|---|"]
+    agents = dict.fromkeys(agent for grid in GRIDS.values() for agent in grid.agents)  # each agent once
+    for env in GRIDS["fig3"].tasks:  # every grid's tasks
+        gasil = np.array([r["eval_return"] for r in cell_records(records, env, REFERENCE) if "eval_return" in r])
+        for agent in agents:
+            group = [r for r in cell_records(records, env, agent) if "eval_return" in r]
+            if not cell_records(records, env, agent):
+                continue
+            if not group:
+                lines.append(f"| {env} | {agent} | 0 | — | not evaluated | — |")
+                continue
+            evaluated = np.array([r["eval_return"] for r in group])
+            against = ("—" if agent == REFERENCE else "no evaluated runs of ppo_gasil" if not gasil.size else
+                       with_ci(*probability_with_ci(evaluated[:, None], gasil[:, None]), 2))
+            lines.append(f"| {env} | {agent} | {len(group)} | {mean_std(np.array([r['final_return'] for r in group]), 1)} "
+                         f"| {mean_std(evaluated, 1)} | {against} |")
+    return lines
+
+
 def claim_section(title: str, intro: str, answered: list[tuple[str, tuple[str, str, list[str]]]]) -> list[str]:
     """A heading and its paragraph, then each claim's heading, answer, rule and evidence."""
     lines = [f"## {title}", "", intro]
@@ -427,7 +462,8 @@ def claims(records: Records, randoms: dict[str, float], stds: dict[str, float]) 
                            "Fig. 3 grid's runs, not run again.", figs_4_5), "",
             *claim_section("Adaptive nu: does it match the paper's schedules without their constants? (issue 15)",
                            "ee_ppo.py --schedule adaptive (ours; not in the paper) beside the Fig. 3 grid's runs of "
-                           "the two schedules, on Hopper, Walker2d and HalfCheetah.", adaptive)]
+                           "the two schedules, on Hopper, Walker2d and HalfCheetah.", adaptive), "",
+            *evaluation(records)]
 
 
 def provenance(records: Records) -> list[str]:

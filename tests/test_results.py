@@ -225,6 +225,36 @@ def test_the_same_imitation_time_comes_from_the_runs_explore_steps_and_mixed_sta
     assert "| task | agent | entropy at 200k | at 1000k |" in doc
 
 
+def test_each_agents_mean_action_is_set_beside_its_training_return_and_compared_with_gasils(store):
+    # Training returns put ee_first_exp below ppo_gasil; its mean action is above every GASIL seed's. ppo's records
+    # were made before the scripts evaluated (no eval_return); Swimmer has no ppo_gasil to compare with.
+    evaluations = {"ppo_gasil": 1000.0, "ee_first_exp": 3000.0}
+    for agent, final in [("ppo_gasil", 900.0), ("ee_first_exp", 800.0), ("ppo", 300.0)]:
+        write_cell(store, "Hopper-v5", agent, final + np.arange(1.0, 6.0))
+        for seed in results.SEEDS[:4 if agent == "ee_first_exp" else 5]:  # ee_first_exp's seed 5: not evaluated
+            path = store / "Hopper-v5" / agent / f"seed{seed}.json"
+            record = json.loads(path.read_text())
+            if agent in evaluations:
+                record.update(eval_return=evaluations[agent] + 10.0 * seed, eval_episodes=10)
+            path.write_text(json.dumps(record))
+    write_cell(store, "Swimmer-v5", "ee_interval", np.zeros(5))
+    for seed in results.SEEDS:
+        path = store / "Swimmer-v5" / "ee_interval" / f"seed{seed}.json"
+        path.write_text(json.dumps({**json.loads(path.read_text()), "eval_return": 50.0, "eval_episodes": 10}))
+    made, doc = make_doc(store)
+    assert made.returncode == 0, made.stderr
+    section = doc.split("## The final policy's mean action: deterministic evaluation")[1].split("\n## ")[0]
+    assert "| task | agent | seeds evaluated | final return (training) | evaluation (mean action) | " \
+           "P(> ppo_gasil), evaluation |" in section
+    # Seeds 1-5 add 1-5 to a final (std 1.6) and 10-50 to an evaluation (std 15.8); ee_first_exp's four: 1-4 and
+    # 10-40 (std 1.3 and 12.9), too few seeds for a CI.
+    assert ("| Hopper-v5 | ppo | 0 | — | not evaluated | — |\n"
+            "| Hopper-v5 | ppo_gasil | 5 | 903.0 ± 1.6 | 1030.0 ± 15.8 | — |\n"
+            "| Hopper-v5 | ee_first_exp | 4 | 802.5 ± 1.3 | 3025.0 ± 12.9 | 1.00 (no CI: <5 seeds) |\n"
+            "| Swimmer-v5 | ee_interval | 5 | 0.0 ± 0.0 | 50.0 ± 0.0 | no evaluated runs of ppo_gasil |\n") in section
+    assert "Walker2d-v5" not in section  # no runs there: no rows
+
+
 @pytest.mark.parametrize("gasil_on_walker, answer", [
     (120.0, "yes"),  # every EE seed above every baseline seed
     (2000.0, "no"),  # GASIL above both EE agents on Walker2d: P(EE > GASIL) = 0
