@@ -381,20 +381,29 @@ def imitation_time(records: Records) -> list[str]:
             against = ("—" if agent == "ppo_gasil" else "no runs of ppo_gasil" if not gasil else
                        with_ci(*probability_with_ci(agent_return, gasil_return), 2))
             lines.append(f"| {env} | {agent} | {mean_std(at_switch, 1)} | {mean_std(agent_return[:, 0], 1)} | {against} |")
-    lines += ["", "How wide each policy is: its entropy (`losses/entropy`, nats, of the Gaussian over the task's action "
-              f"dimensions), the mean of the bins ending at {switch // 1000}k and at {STEPS // 1000}k, mean ± std over "
-              "the seeds. A policy's entropy moves only by its gradient here (no entropy bonus), and a wider one "
-              "pays more control cost (a term of every task's reward). `none logged`: no policy update in that bin "
-              "(ee_random_exp's policy does not train while its actions are random, so it starts imitating at its "
-              "first width, a std of 1 a joint).", "",
-              f"| task | agent | entropy at {switch // 1000}k | at {STEPS // 1000}k |", "|---|---|---|---|"]
+    lines += ["", "Where each policy stands at the switch and at the end: how wide it is, its entropy (`losses/entropy`, "
+              "nats, of the Gaussian over the task's action dimensions); how good its buffer is, the buffer's best; "
+              f"both the mean of the bins ending at {switch // 1000}k and at {STEPS // 1000}k. And how long its "
+              "episodes last at the end: about the run's last 10% of steps over the count of episodes ending in them "
+              "(Hopper and Walker2d end an episode when the body falls, at 1000 steps otherwise; HalfCheetah's all "
+              "last 1000). Mean "
+              "± std over the seeds. A policy's entropy moves only by its gradient here (no entropy bonus), and a "
+              "wider one pays more control cost (a term of every task's reward). `none logged`: no such value in "
+              "that bin (no buffer in ppo and ppo_rnd; no policy update in ee_random_exp's exploration stage, its "
+              "policy does not train while its actions are random, so it starts imitating at its first width, a std "
+              "of 1 a joint).", "",
+              f"| task | agent | entropy at {switch // 1000}k | at {STEPS // 1000}k | buffer's best at {switch // 1000}k "
+              f"| at {STEPS // 1000}k | steps an episode, last 10% |", "|---|---|---|---|---|---|---|"]
     for env in MAIN_TASKS:  # Figs. 4 and 5's agents too: is EE's width in imitation RND's, or its reward's?
         for agent in dict.fromkeys(plot.FIGURES["3"] + plot.FIGURES["4"] + plot.FIGURES["5"]):  # each agent once
             group = cell_records(records, env, agent)
-            ends = [np.array([bin_ending_at(r, "entropy", end) for r in group]) for end in (switch, STEPS)]
-            if group and not np.isnan(ends).all():
-                lines.append(f"| {env} | {agent} | " + " | ".join("none logged" if np.isnan(v).all() else mean_std(v, 2)
-                                                                for v in ends) + " |")
+            if not group:
+                continue
+            ends = [np.array([bin_ending_at(r, name, end) for r in group])
+                    for name in ("entropy", "buffer_return_max") for end in (switch, STEPS)]
+            lengths = np.array([r["flags"]["total_timesteps"] / 10 / r["final_episodes"] for r in group])
+            lines.append(f"| {env} | {agent} | " + " | ".join("none logged" if np.isnan(v).all() else mean_std(v, 2 if i < 2 else 1)
+                                                            for i, v in enumerate(ends)) + f" | {mean_std(lengths, 0)} |")
     return lines
 
 

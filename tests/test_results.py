@@ -197,11 +197,15 @@ def test_ee_at_1m_is_set_beside_gasil_after_the_same_700k_steps_of_imitation(sto
     assert (f"| Hopper-v5 | ppo_gasil | 703.0 ± 1.6 | 603.0 ± 1.6 | — |\n"
             f"| Hopper-v5 | ee_first_exp | {403.0 + gain:.1f} ± 1.6 | {603.0 + gain:.1f} ± 1.6 | {estimate} [") in section
     assert f"| Hopper-v5 | ee_no_exp | {403.0 + gain:.1f} ± 1.6 | {603.0 + gain:.1f} ± 1.6 | {estimate} [" in section
-    assert "| Walker2d-v5 |" not in section.split("How wide")[0]  # no runs there: no rows
-    assert "| task | agent | entropy at 300k | at 1000k |" in section  # the bins ending at 300k and 1M
-    assert ("| Hopper-v5 | ppo_gasil | 2.30 ± 0.16 | 9.30 ± 0.16 |\n| Hopper-v5 | ee_first_exp | 5.30 ± 0.16 | 12.30 ± 0.16 |"
-            "\n| Hopper-v5 | ee_no_exp | 5.30 ± 0.16 | 12.30 ± 0.16 |\n| Hopper-v5 | ee_random_exp | none logged | "
-            "12.30 ± 0.16 |\n| Hopper-v5 | direct_b1 | 2.30 ± 0.16 | 9.30 ± 0.16 |\n") in section
+    assert "| Walker2d-v5 |" not in section.split("Where each policy stands")[0]  # no runs there: no rows
+    assert ("| task | agent | entropy at 300k | at 1000k | buffer's best at 300k | at 1000k | steps an episode, "
+            "last 10% |") in section  # the bins ending at 300k and 1M; 100k steps over write_record's 40 episodes
+    ee_buffer = f"{403.0 + gain:.1f} ± 1.6 | {1103.0 + gain:.1f} ± 1.6 | 2500 ± 0 |"
+    assert ("| Hopper-v5 | ppo_gasil | 2.30 ± 0.16 | 9.30 ± 0.16 | 703.0 ± 1.6 | 1403.0 ± 1.6 | 2500 ± 0 |\n"
+            f"| Hopper-v5 | ee_first_exp | 5.30 ± 0.16 | 12.30 ± 0.16 | {ee_buffer}\n"
+            f"| Hopper-v5 | ee_no_exp | 5.30 ± 0.16 | 12.30 ± 0.16 | {ee_buffer}\n"
+            f"| Hopper-v5 | ee_random_exp | none logged | 12.30 ± 0.16 | {ee_buffer}\n"
+            "| Hopper-v5 | direct_b1 | 2.30 ± 0.16 | 9.30 ± 0.16 | 703.0 ± 1.6 | 1403.0 ± 1.6 | 2500 ± 0 |\n") in section
 
 
 def test_the_same_imitation_time_comes_from_the_runs_explore_steps_and_mixed_stages_stop_with_a_clear_error(store):
@@ -222,7 +226,7 @@ def test_the_same_imitation_time_comes_from_the_runs_explore_steps_and_mixed_sta
     assert made.returncode == 0, made.stderr
     assert "## The same time in imitation: EE at 1M beside ppo_gasil at 800k" in doc
     assert "| task | agent | buffer's best at 200k | return after 800k steps of imitation (ppo_gasil: at 800k;" in doc
-    assert "| task | agent | entropy at 200k | at 1000k |" in doc
+    assert "| task | agent | entropy at 200k | at 1000k | buffer's best at 200k | at 1000k |" in doc
 
 
 def test_each_agents_mean_action_is_set_beside_its_training_return_and_compared_with_gasils(store):
