@@ -386,8 +386,7 @@ def imitation_time(records: Records) -> list[str]:
               f"both the mean of the bins ending at {switch // 1000}k and at {STEPS // 1000}k. And how long its "
               "episodes last at the end: about the run's last 10% of steps over the count of episodes ending in them "
               "(Hopper and Walker2d end an episode when the body falls, at 1000 steps otherwise; HalfCheetah's all "
-              "last 1000). Mean "
-              "± std over the seeds. A policy's entropy moves only by its gradient here (no entropy bonus), and a "
+              "last 1000). Mean ± std over the seeds. A policy's entropy moves only by its gradient here (no entropy bonus), and a "
               "wider one pays more control cost (a term of every task's reward). `none logged`: no such value in "
               "that bin (no buffer in ppo and ppo_rnd; no policy update in ee_random_exp's exploration stage, its "
               "policy does not train while its actions are random, so it starts imitating at its first width, a std "
@@ -402,16 +401,22 @@ def imitation_time(records: Records) -> list[str]:
             ends = [np.array([bin_ending_at(r, name, end) for r in group])
                     for name in ("entropy", "buffer_return_max") for end in (switch, STEPS)]
             lengths = np.array([r["flags"]["total_timesteps"] / 10 / r["final_episodes"] for r in group])
-            lines.append(f"| {env} | {agent} | " + " | ".join("none logged" if np.isnan(v).all() else mean_std(v, 2 if i < 2 else 1)
-                                                            for i, v in enumerate(ends)) + f" | {mean_std(lengths, 0)} |")
+            lines.append(f"| {env} | {agent} | " + " | ".join("none logged" if np.isnan(v).all() else mean_std(v, digits)
+                                                            for v, digits in zip(ends, (2, 2, 1, 1)))
+                         + f" | {mean_std(lengths, 0)} |")
     return lines
+
+
+def evaluated_records(records: Records, env: str, agent: str) -> list[dict]:
+    """The records of an agent's seeds on a task that hold the scripts' evaluation after training, in seed order."""
+    return [record for record in cell_records(records, env, agent) if "eval_return" in record]
 
 
 def evaluation(records: Records) -> list[str]:
     """Each agent's final policy taking its mean action: the scripts' deterministic evaluation after training beside
     its training episodes' final return, and P(> ppo_gasil) by evaluation, on every task of the grids. The claims
     are answered on training returns, as the paper's curves are drawn, and those pay for a policy's width (the
-    entropy table, above, has the agents ending nats apart): would an answer move on the policy's mean?"""
+    table of where each policy stands, above, has the agents ending nats apart): would an answer move on the policy's mean?"""
     lines = ["## The final policy's mean action: deterministic evaluation", "",
              "Each run ends with `--eval-episodes` (10) episodes of its final policy taking its mean action, no "
              "sampling (the agent scripts' evaluation after training, from seeds 10,000 + i). The claims above read "
@@ -424,11 +429,11 @@ def evaluation(records: Records) -> list[str]:
              "P(> ppo_gasil), evaluation |", "|---|---|---|---|---|---|"]
     agents = dict.fromkeys(agent for grid in GRIDS.values() for agent in grid.agents)  # each agent once
     for env in GRIDS["fig3"].tasks:  # every grid's tasks
-        gasil = np.array([r["eval_return"] for r in cell_records(records, env, REFERENCE) if "eval_return" in r])
+        gasil = np.array([r["eval_return"] for r in evaluated_records(records, env, REFERENCE)])
         for agent in agents:
-            group = [r for r in cell_records(records, env, agent) if "eval_return" in r]
             if not cell_records(records, env, agent):
                 continue
+            group = evaluated_records(records, env, agent)
             if not group:
                 lines.append(f"| {env} | {agent} | 0 | — | not evaluated | — |")
                 continue
