@@ -2,11 +2,14 @@
 
     python scripts/random_policy.py --env Hopper-v5 --episodes 100
     python scripts/random_policy.py --env Hopper-v5 --out results/random_returns.json   # and store it
+    python scripts/random_policy.py --env Ant-v5 --policy zero    # the policy that never moves: print only
 
 Prints the mean and std of the external (dense) episode return, which is also what the episodic task
 pays at each episode's end. With --out it also stores them, with the command and the library versions
 that made them, under the env's name in a JSON table (other envs' entries are kept): the 0 of
-scripts/plot.py's normalised scores.
+scripts/plot.py's normalised scores. `--policy zero` takes the action 0 at every step instead: where
+standing still is rewarded (Ant's healthy reward outweighs no control cost), it says how far below a
+trivial policy an agent's failure lies. Only the uniform policy is stored: it is the table's floor.
 """
 
 import argparse
@@ -23,8 +26,15 @@ def main() -> None:
     parser.add_argument("--env", default="Hopper-v5")
     parser.add_argument("--episodes", type=int, default=100)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--policy", default="uniform", help="uniform: actions drawn uniformly from the action "
+                        "box; zero: the action 0 at every step")
     parser.add_argument("--out", type=Path, help="a JSON table to store the result in, under the env's name")
     args = parser.parse_args()
+    if args.policy not in ("uniform", "zero"):
+        parser.error(f"--policy must be uniform or zero, got {args.policy!r}")
+    if args.out and args.policy != "uniform":
+        parser.error(f"--out stores the uniform policy's return, the floor of normalised scores; --policy "
+                     f"{args.policy} only prints")
     if args.env not in gym.registry:
         parser.error(f"unknown --env {args.env!r}")
     if args.episodes < 1:
@@ -33,12 +43,14 @@ def main() -> None:
     env.action_space.seed(args.seed)
     returns = []
     env.reset(seed=args.seed)
+    still = np.zeros(env.action_space.shape, env.action_space.dtype)
     while len(returns) < args.episodes:
-        _, _, terminated, truncated, info = env.step(env.action_space.sample())
+        action = env.action_space.sample() if args.policy == "uniform" else still
+        _, _, terminated, truncated, info = env.step(action)
         if terminated or truncated:
             returns.append(info["episode"]["r"])
             env.reset()
-    print(f"{args.env}: random policy, {args.episodes} episodes: return {np.mean(returns):.1f} ± {np.std(returns):.1f}")
+    print(f"{args.env}: {args.policy} policy, {args.episodes} episodes: return {np.mean(returns):.1f} ± {np.std(returns):.1f}")
     if args.out:
         table = json.loads(args.out.read_text()) if args.out.exists() else {}
         table[args.env] = {

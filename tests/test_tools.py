@@ -315,6 +315,31 @@ def test_plot_across_tasks_bad_input_is_a_one_line_error_before_anything_is_writ
     assert not out.with_suffix(".md").exists()
 
 
+@pytest.mark.parametrize("flags, message", [
+    (["--policy", "zeros"], "error: --policy must be uniform or zero, got 'zeros'"),
+    (["--policy", "zero", "--out", "table.json"], "error: --out stores the uniform policy's return"),
+])
+def test_random_policy_refuses_an_unknown_policy_and_storing_the_zero_one(tmp_path, flags, message):
+    made = subprocess.run([sys.executable, str(REPO / "scripts" / "random_policy.py"), "--env", "InvertedPendulum-v5",
+                           *flags], capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert made.returncode == 2 and message in made.stderr.splitlines()[-1]
+    assert not (tmp_path / "table.json").exists()
+
+
+def test_the_zero_policy_is_the_action_0_at_every_step():
+    # Given no push, InvertedPendulum falls only as fast as its reset noise tips it (about 22 steps an
+    # episode at seed 0); uniform pushes topple it in about 5. A "zero" policy that sampled would not pass.
+    def mean_return(policy):
+        made = subprocess.run([sys.executable, str(REPO / "scripts" / "random_policy.py"), "--env",
+                               "InvertedPendulum-v5", "--episodes", "5", "--policy", policy],
+                              capture_output=True, text=True, timeout=120)
+        assert made.returncode == 0, made.stderr
+        assert f"InvertedPendulum-v5: {policy} policy, 5 episodes: return " in made.stdout
+        return float(made.stdout.split("return ")[1].split()[0])
+
+    assert mean_return("zero") > 2 * mean_return("uniform")
+
+
 def test_random_policy_stores_its_return_where_plot_normalises_by_it(tmp_path):
     randoms = tmp_path / "random_returns.json"
     randoms.write_text(json.dumps({"Hopper-v5": {"return": TASKS["Hopper-v5"][0]}}))  # an earlier entry, kept
