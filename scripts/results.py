@@ -230,6 +230,13 @@ def claim_c(records: Records, randoms: dict[str, float], stds: dict[str, float])
             cells.append(f"{agent} {with_ci(ends.mean(), low, high, 1)}")
         lines.append(f"- {env}: fails below {threshold:.1f} (random {randoms[env]:.1f} + {RANDOM_STDS} × "
                      f"{stds[env]:.1f}); mean final return [95% CI]: " + "; ".join(cells))
+    table = [f"| {env} | {agent} | {standing(group, (STEPS,))} |" for env in FAILING_TASKS for agent in plot.FIGURES["3"]
+             if (group := cell_records(records, env, agent))]
+    if table:  # how an agent fails: as wide as it started, or narrow about a costly mean; living long or falling
+        lines += ["", f"Where each stands at {STEPS // 1000}k, as in the table of where each policy stands below: its "
+                  "entropy, its buffer's best and how many steps its episodes last in the last 10%.", "",
+                  f"| task | agent | entropy at {STEPS // 1000}k | buffer's best at {STEPS // 1000}k | steps an episode, "
+                  "last 10% |", "|---|---|---|---|---|", *table]
     answer = pending(records, plot.FIGURES["3"], FAILING_TASKS)
     if not answer:
         answer = "yes" if all(below) else "no" if any(above) else "unclear"
@@ -342,6 +349,17 @@ def bin_ending_at(record: dict, name: str, end: int) -> float:
     return float(value[0]) if value and value[0] is not None else float("nan")
 
 
+def standing(group: list[dict], ends: tuple[int, ...]) -> str:
+    """A cell's table cells of where its policies stand: the entropy in the bins ending at each of `ends`, then the
+    buffer's best at each, then how many steps an episode lasts over the run's last 10% (mean ± std over the seeds;
+    `none logged` where no seed has the value)."""
+    values = [np.array([bin_ending_at(r, name, end) for r in group]) for name in ("entropy", "buffer_return_max")
+              for end in ends]
+    lengths = np.array([r["flags"]["total_timesteps"] / 10 / r["final_episodes"] for r in group])
+    return " | ".join(["none logged" if np.isnan(v).all() else mean_std(v, digits)
+                       for v, digits in zip(values, [2] * len(ends) + [1] * len(ends))] + [mean_std(lengths, 0)])
+
+
 def imitation_time(records: Records) -> list[str]:
     """ee_first_exp (and Fig. 4's ablations) after their imitation stage beside ppo_gasil after the same number of
     steps: did the exploration stage pay for the steps it took from imitation? With the buffer's best at the
@@ -396,14 +414,8 @@ def imitation_time(records: Records) -> list[str]:
     for env in MAIN_TASKS:  # Figs. 4 and 5's agents too: is EE's width in imitation RND's, or its reward's?
         for agent in dict.fromkeys(plot.FIGURES["3"] + plot.FIGURES["4"] + plot.FIGURES["5"]):  # each agent once
             group = cell_records(records, env, agent)
-            if not group:
-                continue
-            ends = [np.array([bin_ending_at(r, name, end) for r in group])
-                    for name in ("entropy", "buffer_return_max") for end in (switch, STEPS)]
-            lengths = np.array([r["flags"]["total_timesteps"] / 10 / r["final_episodes"] for r in group])
-            lines.append(f"| {env} | {agent} | " + " | ".join("none logged" if np.isnan(v).all() else mean_std(v, digits)
-                                                            for v, digits in zip(ends, (2, 2, 1, 1)))
-                         + f" | {mean_std(lengths, 0)} |")
+            if group:
+                lines.append(f"| {env} | {agent} | {standing(group, (switch, STEPS))} |")
     return lines
 
 

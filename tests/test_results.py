@@ -259,6 +259,29 @@ def test_each_agents_mean_action_is_set_beside_its_training_return_and_compared_
     assert "Walker2d-v5" not in section  # no runs there: no rows
 
 
+def test_claim_c_shows_how_each_agent_fails_where_its_policy_stands_at_1m(store):
+    # Seed k: entropy k - 3 at 1M, the buffer's best 10 k (ppo_gasil only), 100k steps over 100 k episodes.
+    for agent in ("ppo", "ppo_gasil"):
+        write_cell(store, "Ant-v5", agent, np.full(5, -300.0))
+        for seed in results.SEEDS:
+            path = store / "Ant-v5" / agent / f"seed{seed}.json"
+            record = json.loads(path.read_text())
+            record["curves"]["entropy"] = [5.0] * 9 + [seed - 3.0]
+            if agent == "ppo_gasil":
+                record["curves"]["buffer_return_max"] = [0.0] * 9 + [10.0 * seed]
+            record["final_episodes"] = 100 * seed
+            path.write_text(json.dumps(record))
+    made, doc = make_doc(store)
+    assert made.returncode == 0, made.stderr
+    lengths = np.array([1000.0 / seed for seed in results.SEEDS])
+    assert (f"| task | agent | entropy at 1000k | buffer's best at 1000k | steps an episode, last 10% |\n"
+            f"|---|---|---|---|---|\n"
+            f"| Ant-v5 | ppo | 0.00 ± 1.58 | none logged | {lengths.mean():.0f} ± {lengths.std(ddof=1):.0f} |\n"
+            f"| Ant-v5 | ppo_gasil | 0.00 ± 1.58 | 30.0 ± 15.8 | {lengths.mean():.0f} ± {lengths.std(ddof=1):.0f} |\n"
+            ) in claim(doc, "c")
+    assert "| Humanoid-v5 |" not in claim(doc, "c")  # no runs there: no rows
+
+
 @pytest.mark.parametrize("gasil_on_walker, answer", [
     (120.0, "yes"),  # every EE seed above every baseline seed
     (2000.0, "no"),  # GASIL above both EE agents on Walker2d: P(EE > GASIL) = 0
