@@ -10,7 +10,8 @@ tables next to --out (results/{grid}.png, .md, .csv), the across-task scores nor
 (REFERENCE, below) as there. --out then holds:
 - how it was made: this command, and the commits and CPUs of the records used (the grids are to be run
   on one commit of the code, issue 13, so more than one, a resumed run's included, is said, with what git
-  finds changed between them in the agent scripts and wrappers.py), and which runs were stopped and resumed;
+  finds changed between them in the agent scripts and wrappers.py), which runs were stopped and resumed, and
+  which were started over from step 0 (STORE/started_over.json, below);
 - each grid's progress: runs done of its total, and the (task, agent) cells missing or short of seeds,
   with the seeds present;
 - the paper's Sec. 5.2 claims (issue 13), then those of its Figs. 4 and 5 (issue 14), each answered yes, no or
@@ -21,6 +22,12 @@ tables next to --out (results/{grid}.png, .md, .csv), the across-task scores nor
   return, with P(> ppo_gasil) by evaluation: whether an answer hangs on how wide each policy is;
 - each grid's figure and plot.py's tables; for the adaptive grid, also its probability of improvement
   over ee_first_exp and ee_interval task by task.
+
+STORE/started_over.json, written by hand when it happens, lists the runs begun again from step 0: a stopped
+run whose checkpoint stayed on a machine that went away (run directories live outside the checkout, and a
+session on a new machine goes on from the committed records), as a JSON list of {"env", "agent", "seeds",
+"lost_at_step", "commit"}. A record never shows this (the second run knows nothing of the first), and a
+careful experimenter reports every repeated run, so the page names them.
 """
 
 import argparse
@@ -533,6 +540,25 @@ def resumed_runs(records: Records) -> list[str]:
     return lines
 
 
+def started_over(store: Path) -> list[str]:
+    """The line naming the runs begun again from step 0 (STORE/started_over.json), or none if the file is absent."""
+    path = store / "started_over.json"
+    if not path.exists():
+        return []
+    try:
+        lost = [(entry["env"], entry["agent"], [int(seed) for seed in entry["seeds"]], int(entry["lost_at_step"]),
+                 str(entry["commit"])[:7]) for entry in json.loads(path.read_text())]
+    except (ValueError, KeyError, TypeError) as error:
+        sys.exit(f"error: {path} is not a list of {{env, agent, seeds, lost_at_step, commit}} "
+                 f"({type(error).__name__}: {error})")
+    runs = sum(len(seeds) for _, _, seeds, _, _ in lost)
+    return [f"- Started over from step 0: {runs} runs. Each was stopped with its checkpoint on a machine that went "
+            "away, and ran again from the start on the next; the first run's steps are lost, and its record, if "
+            "any, is the second run's: " + "; ".join(
+                f"{env} {agent} seed{'s' if len(seeds) > 1 else ''} {' '.join(map(str, seeds))}, the first run "
+                f"stopped at step {step:,} (at `{commit}`)" for env, agent, seeds, step, commit in lost)]
+
+
 def agent_changes(commits: list[str], repo: Path = REPO) -> str:
     """What `git diff --numstat` (in this repo) finds changed in the agent scripts and wrappers.py between the
     most common commit and each other one, so that a reader sees whether the runs are of the same code."""
@@ -646,7 +672,7 @@ def main() -> None:
              f"{len(records)} of the grids below (seeds 1-5, {STEPS:,} steps, episodic reward), and {left_out} others "
              "left out (other agents, tasks, seeds or run lengths; records in a sub-folder, such as parity/, are "
              "another study's and not read).", ""]
-    lines += provenance(records) if records else ["- No records yet."]
+    lines += (provenance(records) if records else ["- No records yet."]) + started_over(args.store)
     lines += ["", "## Progress", "", "Each grid counts the runs it shares with Fig. 3's (ee_first_exp, ee_interval and "
               "ppo_gasil on Hopper, Walker2d and HalfCheetah), which are run once.", ""]
     for grid in GRIDS.values():

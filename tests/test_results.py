@@ -114,6 +114,9 @@ def test_a_partial_store_says_what_is_missing_and_claims_are_pending(store):
     write_record(store, "Walker2d-v5", "ppo", 2, -5.0, steps=results.STEPS, provenance=MACHINE, resumes=None)
     write_record(store, "Hopper-v5", "ee_adaptive", 1, 300.0)  # a 100k-step run: not of a grid
     write_cell(store / "parity", "Hopper-v5", "ppo", [1.0])  # another study's: not read
+    (store / "started_over.json").write_text(json.dumps(  # checkpoints lost with a machine: ran again from step 0
+        [{"env": "Hopper-v5", "agent": "ppo", "seeds": [1, 2], "lost_at_step": 268288, "commit": "abcdef0" + "1" * 33},
+         {"env": "Humanoid-v5", "agent": "ppo_rnd", "seeds": [4], "lost_at_step": 4096, "commit": "1234567"}]))
     made, doc = make_doc(store)
     assert made.returncode == 0, made.stderr
     assert "from the compact records (scripts/records.py) under" in doc
@@ -127,6 +130,10 @@ def test_a_partial_store_says_what_is_missing_and_claims_are_pending(store):
             "Hopper-v5 ee_first_exp seeds 1 2 3 at step 233,472 (at `1234567`, dirty tree), then 491,520 (at "
             "`7654321`)\n") in doc
     assert "- 1 records were made before scripts/records.py noted resumes: whether those runs were stopped" in doc
+    assert ("- Started over from step 0: 3 runs. Each was stopped with its checkpoint on a machine that went away, "
+            "and ran again from the start on the next; the first run's steps are lost, and its record, if any, is the "
+            "second run's: Hopper-v5 ppo seeds 1 2, the first run stopped at step 268,288 (at `abcdef0`); Humanoid-v5 "
+            "ppo_rnd seed 4, the first run stopped at step 4,096 (at `1234567`)\n") in doc
     fig3 = doc.split("- **Fig. 3: the five agents on the six tasks (issue 13)**: ")[1].split("\n- **")[0]
     assert fig3.splitlines() == [
         "10 of 150 runs; missing or short of seeds (agent: seeds present):",
@@ -406,10 +413,15 @@ def test_probability_of_improvement_is_rliables_ties_half():
 
 
 @pytest.mark.parametrize("bad, message", [("no store", "error: no such folder: "),
-                                          ("empty record", "seed1.json is not a record of scripts/records.py")])
+                                          ("empty record", "seed1.json is not a record of scripts/records.py"),
+                                          ("started over without its step", "started_over.json is not a list of "
+                                           "{env, agent, seeds, lost_at_step, commit} (KeyError: 'lost_at_step')")])
 def test_bad_input_is_a_one_line_error(store, bad, message):
     if bad == "no store":
         store.rmdir()
+    elif bad.startswith("started over"):
+        (store / "started_over.json").write_text(json.dumps(
+            [{"env": "Ant-v5", "agent": "ppo", "seeds": [1], "commit": "abcdef0"}]))
     else:
         (store / "Hopper-v5" / "ppo").mkdir(parents=True)
         (store / "Hopper-v5" / "ppo" / "seed1.json").write_text("{}")
