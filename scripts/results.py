@@ -518,6 +518,11 @@ def provenance(records: Records) -> list[str]:
     return lines + resumed_runs(records)
 
 
+def cell_seeds(env: str, agent: str, seeds: list[int]) -> str:
+    """'Hopper-v5 ppo seeds 1 2 3': a cell and some of its seeds, as the provenance lines name them."""
+    return f"{env} {agent} seed{'s' if len(seeds) > 1 else ''} {' '.join(map(str, seeds))}"
+
+
 def resumed_runs(records: Records) -> list[str]:
     """Lines naming the runs that were stopped and went on from their checkpoints (a cell's seeds together where
     they resumed at the same steps and commits), and how many records predate records.py noting it."""
@@ -531,7 +536,7 @@ def resumed_runs(records: Records) -> list[str]:
     lines = [f"- Stopped and resumed from their checkpoints: {runs} of {len(records)} runs" + (
         ". A resumed run's training state goes on, but its environments start afresh, so its episodes after the "
         "resume are not an uninterrupted run's: " + "; ".join(
-            f"{env} {agent} seed{'s' if len(seeds) > 1 else ''} {' '.join(map(str, seeds))} at step {where}"
+            f"{cell_seeds(env, agent, seeds)} at step {where}"
             for (env, agent, where), seeds in resumed.items()) if runs else "")]
     unnoted = sum("resumes" not in record for record in records.values())
     if unnoted:
@@ -555,7 +560,7 @@ def started_over(store: Path) -> list[str]:
     return [f"- Started over from step 0: {runs} runs. Each was stopped with its checkpoint on a machine that went "
             "away, and ran again from the start on the next; the first run's steps are lost, and its record, if "
             "any, is the second run's: " + "; ".join(
-                f"{env} {agent} seed{'s' if len(seeds) > 1 else ''} {' '.join(map(str, seeds))}, the first run "
+                f"{cell_seeds(env, agent, seeds)}, the first run "
                 f"stopped at step {step:,} (at `{commit}`)" for env, agent, seeds, step, commit in lost)]
 
 
