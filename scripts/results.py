@@ -1,4 +1,4 @@
-"""docs/results.md from the results store: the paper's Figs. 3-5 and adaptive nu, with the paper's claims answered.
+"""docs/results.md from the results store: the paper's Figs. 3-5, adaptive nu and imitation from the first step.
 
     python scripts/results.py results --out docs/results.md
 
@@ -17,11 +17,12 @@ tables next to --out (results/{grid}.png, .md, .csv), the across-task scores nor
 - the paper's Sec. 5.2 claims (issue 13), then those of its Figs. 4 and 5 (issue 14), each answered yes, no or
   unclear by the rule stated beside it, from the numbers present, and `pending (k of n runs)` until every run
   the claim needs is in; then issue 15's question (does ee_adaptive match ee_first_exp and ee_interval?) the
-  same way;
+  same way, and ours of ee_imitate_only (EE's imitation reward from the first step, --explore-steps 0: does it
+  match ee_first_exp, and beat ppo_gasil?), which tells EE's reward from its staged start;
 - each agent's final policy taking its mean action (the scripts' deterministic evaluation) beside its training
   return, with P(> ppo_gasil) by evaluation: whether an answer hangs on how wide each policy is;
-- each grid's figure and plot.py's tables; for the adaptive grid, also its probability of improvement
-  over ee_first_exp and ee_interval task by task.
+- each grid's figure and plot.py's tables; for the two grids of ours (adaptive, imitate), also the probability
+  of improvement over their baselines task by task.
 
 STORE/started_over.json, written by hand when it happens, lists the runs begun again from step 0: a stopped
 run whose checkpoint stayed on a machine that went away (run directories live outside the checkout, and a
@@ -73,7 +74,10 @@ GRIDS = {
     "fig5": Grid("Fig. 5: direct mixing, beta 1 to 16 (issue 14)", plot.FIGURES["5"], MAIN_TASKS, plot.BASELINES),
     "adaptive": Grid("Adaptive nu beside the paper's schedules (issue 15)",
                      ["ee_adaptive", "ee_first_exp", "ee_interval"], MAIN_TASKS, ["ee_first_exp", "ee_interval"]),
+    "imitate": Grid("Imitation from the first step: EE's reward without its exploration stage (ours)",
+                    ["ee_imitate_only", "ee_first_exp", "ppo_gasil"], MAIN_TASKS, ["ee_first_exp", "ppo_gasil"]),
 }
+OURS = {"adaptive": "ee_adaptive", "imitate": "ee_imitate_only"}  # grids not in the paper -> the agent each is for
 EE_AGENTS, BASELINES = ["ee_interval", "ee_first_exp"], plot.BASELINES  # claims (a), (b) and (d)
 SWIMMER, FAILING_TASKS = "Swimmer-v5", ["Ant-v5", "Humanoid-v5"]  # claims (b) and (c)
 ORDER_TASKS = MAIN_TASKS + [SWIMMER]  # claim (d): where the paper's agents learn, so an order of finals means something
@@ -321,11 +325,11 @@ def direct_claim_d(records: Records) -> tuple[str, str, list[str]]:
     return answer, rule, table
 
 
-def adaptive_answer(records: Records, baseline: str) -> tuple[str, str, list[str]]:
-    """Issue 15's question, against one of the paper's schedules: P(ee_adaptive > baseline) over Hopper, Walker2d
-    and HalfCheetah together (rliable's probability of improvement: the per-task chances averaged over the tasks),
-    with its 95% stratified-bootstrap CI over 3 tasks x 5 v 5 seeds."""
-    agents = ["ee_adaptive", baseline]
+def versus_answer(records: Records, agent: str, baseline: str) -> tuple[str, str, list[str]]:
+    """A question of ours (issue 15's of ee_adaptive; ee_imitate_only's), against one baseline: P(agent > baseline)
+    over Hopper, Walker2d and HalfCheetah together (rliable's probability of improvement: the per-task chances
+    averaged over the tasks), with its 95% stratified-bootstrap CI over 3 tasks x 5 v 5 seeds."""
+    agents = [agent, baseline]
     answer = pending(records, agents, MAIN_TASKS)
     lines = []
     if not answer:
@@ -334,10 +338,10 @@ def adaptive_answer(records: Records, baseline: str) -> tuple[str, str, list[str
         estimate = float(plot.probability_of_improvement(x, y)[0])
         low, high = plot.bootstrap_ci(plot.probability_of_improvement, x, y)
         answer = "beats it" if low > 0.5 else "falls short of it" if high < 0.5 else "level: no difference shown"
-        lines.append(f"- P(ee_adaptive > {baseline}) over the three tasks: {with_ci(estimate, low, high, 2)} "
+        lines.append(f"- P({agent} > {baseline}) over the three tasks: {with_ci(estimate, low, high, 2)} "
                      f"(3 tasks × 5 vs 5 seeds)")
-    rule = (f"over Hopper, Walker2d and HalfCheetah together, P(ee_adaptive > {baseline}) (the chance that a seed "
-            "of ee_adaptive ends above a seed of it on the same task, averaged over the tasks): beats it if its 95% "
+    rule = (f"over Hopper, Walker2d and HalfCheetah together, P({agent} > {baseline}) (the chance that a seed "
+            f"of {agent} ends above a seed of it on the same task, averaged over the tasks): beats it if its 95% "
             "CI lies above 0.5, falls short of it if below 0.5, else level: no difference shown (which at 5 seeds a "
             "task does not rule out a modest one either way). Task by task, the table at the end of this page.")
     return answer, rule, lines
@@ -418,8 +422,8 @@ def imitation_time(records: Records) -> list[str]:
               "of 1 a joint).", "",
               f"| task | agent | entropy at {switch // 1000}k | at {STEPS // 1000}k | buffer's best at {switch // 1000}k "
               f"| at {STEPS // 1000}k | steps an episode, last 10% |", "|---|---|---|---|---|---|---|"]
-    for env in MAIN_TASKS:  # Figs. 4 and 5's agents too: is EE's width in imitation RND's, or its reward's?
-        for agent in dict.fromkeys(plot.FIGURES["3"] + plot.FIGURES["4"] + plot.FIGURES["5"]):  # each agent once
+    for env in MAIN_TASKS:  # every grid's agents: is EE's width in imitation RND's, its reward's, or its start's?
+        for agent in dict.fromkeys(agent for grid in GRIDS.values() for agent in grid.agents):  # each agent once
             group = cell_records(records, env, agent)
             if group:
                 lines.append(f"| {env} | {agent} | {standing(group, (switch, STEPS))} |")
@@ -488,7 +492,10 @@ def claims(records: Records, randoms: dict[str, float], stds: dict[str, float]) 
                 ("(b) Direct mixing with beta = 1 is about GASIL's level (Fig. 5)", direct_claim_b(records, randoms)),
                 ("(c) The larger beta, the worse direct mixing gets (Fig. 5)", direct_claim_c(records)),
                 ("(d) Every direct variant is below EE_first_exp (Figs. 3 and 5)", direct_claim_d(records))]
-    adaptive = [(f"Against {baseline}", adaptive_answer(records, baseline)) for baseline in ["ee_first_exp", "ee_interval"]]
+    adaptive = [(f"Against {baseline}", versus_answer(records, "ee_adaptive", baseline))
+                for baseline in GRIDS["adaptive"].baselines]
+    imitate = [(f"Against {baseline}", versus_answer(records, "ee_imitate_only", baseline))
+               for baseline in GRIDS["imitate"].baselines]
     return [*claim_section("Claims (paper Sec. 5.2, issue 13)", intro, sec_5_2), "", *imitation_time(records), "",
             *claim_section("Claims of Figs. 4 and 5 (paper Secs. 5.3-5.4, issue 14)",
                            "As above, on Hopper, Walker2d and HalfCheetah; ee_first_exp and ppo_gasil are the "
@@ -496,6 +503,15 @@ def claims(records: Records, randoms: dict[str, float], stds: dict[str, float]) 
             *claim_section("Adaptive nu: does it match the paper's schedules without their constants? (issue 15)",
                            "ee_ppo.py --schedule adaptive (ours; not in the paper) beside the Fig. 3 grid's runs of "
                            "the two schedules, on Hopper, Walker2d and HalfCheetah.", adaptive), "",
+            *claim_section("Imitation from the first step: EE's reward, or its staged start? (ours)",
+                           "ee_ppo.py --schedule first_exp --explore-steps 0 (ee_imitate_only; not in the paper): "
+                           "EE's imitation stage from the first step, nu = 0 throughout, its reward r_im alone (Eq. 7), "
+                           "from the policy GASIL starts from, beside the Fig. 3 grid's runs. EE's imitation stage "
+                           "differs from ppo_gasil in two ways, its reward (r_im alone, against GASIL's r_ext + alpha r_im, Eq. 6) "
+                           "and its start (a policy that explored for 300k steps); this agent keeps the first and drops "
+                           "the second. Level with ee_first_exp: the staged start adds nothing these runs can see; "
+                           "short of it: the start matters. Against ppo_gasil: whether the reward alone beats GASIL's.",
+                           imitate), "",
             *evaluation(records)]
 
 
@@ -649,10 +665,10 @@ def grid_section(records: Records, name: str, grid: Grid, out: Path, random_path
     lines += [f"![{grid.title}](results/{name}.png)", ""]
     lines += plot.write_plot(every_run, grid.agents, out.parent / "results" / name, POINTS, title, REFERENCE, random_path, grid.baselines,
                              leave_out_unscaled=True)
-    if name == "adaptive":  # issue 15: does it match ee_first_exp without its constant? task by task
-        compared = [agent for agent in grid.agents if agent not in grid.baselines]
+    if name in OURS:  # does our agent match (or beat) the baselines it is for? task by task
         lines += ["", "Per task, the probability of improvement (95% CI where each has 5 seeds):", ""]
-        lines += improvement_table(records, grid.tasks, compared, grid.baselines)[1]
+        lines += improvement_table(records, grid.tasks, [OURS[name]], grid.baselines)[1]
+    if name == "adaptive":
         lines += late_exploration(records, randoms)
     return lines
 
@@ -672,7 +688,7 @@ def main() -> None:
     randoms, stds = (plot.random_returns(args.random_returns, tasks, key) for key in ("return", "std"))
     records, left_out = load_records(args.store)
     command = shlex.join(["python", "scripts/results.py", *sys.argv[1:]])
-    lines = ["# Results: the paper's Figs. 3-5 and adaptive nu", "",
+    lines = ["# Results: the paper's Figs. 3-5, adaptive nu and imitation from the first step", "",
              f"Made by `{command}` from the compact records (scripts/records.py) under `{args.store}`: "
              f"{len(records)} of the grids below (seeds 1-5, {STEPS:,} steps, episodic reward), and {left_out} others "
              "left out (other agents, tasks, seeds or run lengths; records in a sub-folder, such as parity/, are "

@@ -31,9 +31,10 @@
 set -uo pipefail
 
 # Agent name -> script and flags: the paper's five agents (Fig. 3), the exploration ablations (Fig. 4),
-# direct mixing with beta in {1, 2, 4, 8, 16} (Fig. 5), and our adaptive nu (not in the paper).
+# direct mixing with beta in {1, 2, 4, 8, 16} (Fig. 5), our adaptive nu and EE's imitation stage from the
+# first step (neither in the paper).
 AGENT_NAMES=(ppo ppo_rnd ppo_gasil ee_interval ee_first_exp ee_no_exp ee_random_exp
-             direct_b1 direct_b2 direct_b4 direct_b8 direct_b16 ee_adaptive)
+             direct_b1 direct_b2 direct_b4 direct_b8 direct_b16 ee_adaptive ee_imitate_only)
 declare -A AGENT=(
     [ppo]="ppo.py"
     [ppo_rnd]="ppo_rnd.py"
@@ -48,6 +49,7 @@ declare -A AGENT=(
     [direct_b8]="ee_ppo.py --schedule direct --beta 8"
     [direct_b16]="ee_ppo.py --schedule direct --beta 16"
     [ee_adaptive]="ee_ppo.py --schedule adaptive"
+    [ee_imitate_only]="ee_ppo.py --schedule first_exp --explore-steps 0"
 )
 
 REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"

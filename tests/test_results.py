@@ -70,6 +70,7 @@ def test_a_complete_fig3_grid_where_ee_clearly_wins_answers_the_claims_by_their_
                              ("ee_first_exp", 1100)]:
             write_cell(store, env, agent, level + ends)
         write_cell(store, env, "ee_adaptive", 1050 + ends)  # between the paper's two schedules
+        write_cell(store, env, "ee_imitate_only", 1100 + ends)  # level with ee_first_exp, seed for seed
     for agent in plot.FIGURES["3"]:  # Swimmer: everyone at one level; Ant and Humanoid: everyone near random
         write_cell(store, "Swimmer-v5", agent, 50 + ends)
         for env in ("Ant-v5", "Humanoid-v5"):
@@ -100,7 +101,16 @@ def test_a_complete_fig3_grid_where_ee_clearly_wins_answers_the_claims_by_their_
     assert "| P(improvement over ee_interval) | ee_adaptive | 3 × 5 vs 5 | 1.00 | [1.00, 1.00] 95% CI" in adaptive
     assert "| P(improvement over ee_interval) | ee_first_exp |" not in adaptive  # a baseline here, not compared
     assert "| Walker2d-v5 | ee_adaptive | 0.00 [0.00, 0.00] | 1.00 [1.00, 1.00] |" in adaptive
-    assert "- Commits: `abcdef0` (165 runs)\n- Machines (CPU): Test CPU A (165 runs)\n" in doc
+    imitate = doc.split("\n## Imitation from the first step: EE's reward, or its staged start? (ours)\n")[1]
+    assert imitate.split("### Against ee_first_exp\n\nAnswer: **")[1].startswith("level: no difference shown**.")
+    assert imitate.split("### Against ppo_gasil\n\nAnswer: **")[1].startswith("beats it**.")
+    grid = doc.split("\n## Imitation from the first step: EE's reward without its exploration stage (ours)\n")[1]
+    row = grid.split("\n| Walker2d-v5 | ee_imitate_only | ")[-1].split("\n")[0]  # P over ee_first_exp, ppo_gasil
+    assert row.startswith("0.50 [") and row.endswith("] | 1.00 [1.00, 1.00] |")
+    assert "ee_adaptive" not in grid and "explores after" not in grid  # adaptive's own table stays its own
+    assert "\n| Hopper-v5 | ee_imitate_only | none logged | none logged |" in doc  # where its policy stands
+    assert "- **Imitation from the first step: EE's reward without its exploration stage (ours)**: 45 of 45 runs" in doc
+    assert "- Commits: `abcdef0` (180 runs)\n- Machines (CPU): Test CPU A (180 runs)\n" in doc
     assert "More than one commit" not in doc
 
 
@@ -364,14 +374,14 @@ def test_issue_15s_question_is_answered_over_the_three_tasks_by_its_rule(store, 
         write_cell(store, env, "ee_adaptive", level + np.arange(1.0, 6.0))
         write_cell(store, env, "ee_first_exp", 500 + np.arange(1.0, 6.0))
     records, _ = results.load_records(store)
-    got, _, evidence = results.adaptive_answer(records, "ee_first_exp")
+    got, _, evidence = results.versus_answer(records, "ee_adaptive", "ee_first_exp")
     assert got == answer
     assert evidence[0].startswith("- P(ee_adaptive > ee_first_exp) over the three tasks: ")
     assert evidence[0].endswith(" (3 tasks × 5 vs 5 seeds)")
-    assert results.adaptive_answer(records, "ee_interval")[0] == "pending (15 of 30 runs)"
+    assert results.versus_answer(records, "ee_adaptive", "ee_interval")[0] == "pending (15 of 30 runs)"
     del records[("HalfCheetah-v5", "ee_adaptive", 5)]
-    assert results.adaptive_answer(records, "ee_first_exp") == ("pending (29 of 30 runs)", results.adaptive_answer(
-        records, "ee_first_exp")[1], [])
+    answer, _, evidence = results.versus_answer(records, "ee_adaptive", "ee_first_exp")
+    assert (answer, evidence) == ("pending (29 of 30 runs)", [])
 
 
 def test_the_page_shows_one_interval_for_adaptives_probability_of_improvement(store):
