@@ -390,19 +390,23 @@ def imitation_time(records: Records) -> list[str]:
              f"ee_first_exp at {STEPS:,} would be at ppo_gasil's level at {steps:,} (P near 0.5); above it, exploring "
              "bought more than the steps it cost. Fig. 4's ablations explore as long without RND (ee_no_exp: r_ext "
              "alone; ee_random_exp: uniformly random actions) and imitate as ee_first_exp does: beside it, they say "
-             "how much of what the stage bought is RND's. The buffer's best (`charts/buffer_return_max`: the "
+             "how much of what the stage bought is RND's; ee_imitate_only imitates as they do from its first step, "
+             f"so at {steps:,} it has imitated as long as they have at {STEPS:,}. The buffer's best "
+             "(`charts/buffer_return_max`: the "
              f"external return of the best episode in the top-k buffer, in the bin ending at {switch:,}) says which "
              "filled the buffer better in those first steps. A return here is the mean of the records' 10k-step bins "
              "of `charts/episodic_return` over the span's last 10% (each bin the mean of its episodes), mean ± std "
              "over the seeds; P(A > B) as in the claims, with its 95% CI (rliable) where each has 5 seeds.", "",
              f"| task | agent | buffer's best at {switch // 1000}k | return after {steps // 1000}k steps of imitation "
-             f"(ppo_gasil: at {steps // 1000}k; EE: at {STEPS // 1000}k) | P(> ppo_gasil at {steps // 1000}k) |",
+             f"(ppo_gasil and ee_imitate_only: at {steps // 1000}k; staged EE: at {STEPS // 1000}k) "
+             f"| P(> ppo_gasil at {steps // 1000}k) |",
              "|---|---|---|---|---|"]
     for env in MAIN_TASKS:
         gasil = cell_records(records, env, "ppo_gasil")
         gasil_return = np.array([span_return(r, steps) for r in gasil])[:, None]
-        for agent, group, end in [("ppo_gasil", gasil, steps)] + [(a, cell_records(records, env, a), STEPS)
-                                                                  for a in ABLATIONS]:
+        for agent, group, end in [("ppo_gasil", gasil, steps),
+                                  ("ee_imitate_only", cell_records(records, env, "ee_imitate_only"), steps)] + [
+                                     (a, cell_records(records, env, a), STEPS) for a in ABLATIONS]:
             if not group:
                 continue
             at_switch = np.array([bin_ending_at(r, "buffer_return_max", switch) for r in group])

@@ -194,13 +194,15 @@ def test_the_aggregate_is_normalised_by_ppo_gasil_so_ppo_below_random_loses_no_t
 def test_ee_at_1m_is_set_beside_gasil_after_the_same_700k_steps_of_imitation(store, gain, estimate):
     # ppo_gasil's return climbs 100 a 100k-step bin; ee_first_exp's is the same curve 300k later, plus gain: with
     # no gain its exploration stage was only a delay (P = 0.5), with one it bought more than its steps.
+    # ee_imitate_only imitates from its first step: GASIL's curve plus the gain, read at 700k as GASIL is.
     for agent, shift in [("ppo_gasil", 0), ("ee_first_exp", 3), ("ee_no_exp", 3), ("ee_random_exp", 3),
-                         ("direct_b1", 0)]:
+                         ("direct_b1", 0), ("ee_imitate_only", 0)]:
         write_cell(store, "Hopper-v5", agent, np.zeros(5))
         for seed in results.SEEDS:
             path = store / "Hopper-v5" / agent / f"seed{seed}.json"
             record = json.loads(path.read_text())
-            returns = [100.0 * (i - shift) + seed + (gain if shift else 0.0) for i in range(10)]
+            returns = [100.0 * (i - shift) + seed + (gain if agent not in ("ppo_gasil", "direct_b1") else 0.0)
+                       for i in range(10)]
             record["curves"].update(episodic_return=returns, buffer_return_max=[r + 500.0 for r in returns],
                                     entropy=[None if agent == "ee_random_exp" and i < 3 else i + shift + seed / 10
                                              for i in range(10)])  # random actions while exploring: no updates
@@ -208,11 +210,12 @@ def test_ee_at_1m_is_set_beside_gasil_after_the_same_700k_steps_of_imitation(sto
     made, doc = make_doc(store)
     assert made.returncode == 0, made.stderr
     section = doc.split("## The same time in imitation: EE at 1M beside ppo_gasil at 700k")[1].split("\n## ")[0]
-    assert "| task | agent | buffer's best at 300k | return after 700k steps of imitation (ppo_gasil: at 700k; EE: " \
-           "at 1000k) | P(> ppo_gasil at 700k) |" in section
+    assert "| task | agent | buffer's best at 300k | return after 700k steps of imitation (ppo_gasil and " \
+           "ee_imitate_only: at 700k; staged EE: at 1000k) | P(> ppo_gasil at 700k) |" in section
     # The bins ending at 300k (index 2), at 700k (index 6) and at 1M (index 9); seeds 1-5 add 1-5 (std 1.6).
     assert (f"| Hopper-v5 | ppo_gasil | 703.0 ± 1.6 | 603.0 ± 1.6 | — |\n"
-            f"| Hopper-v5 | ee_first_exp | {403.0 + gain:.1f} ± 1.6 | {603.0 + gain:.1f} ± 1.6 | {estimate} [") in section
+            f"| Hopper-v5 | ee_imitate_only | {703.0 + gain:.1f} ± 1.6 | {603.0 + gain:.1f} ± 1.6 | {estimate} [") in section
+    assert (f"| Hopper-v5 | ee_first_exp | {403.0 + gain:.1f} ± 1.6 | {603.0 + gain:.1f} ± 1.6 | {estimate} [") in section
     assert f"| Hopper-v5 | ee_no_exp | {403.0 + gain:.1f} ± 1.6 | {603.0 + gain:.1f} ± 1.6 | {estimate} [" in section
     assert "| Walker2d-v5 |" not in section.split("Where each policy stands")[0]  # no runs there: no rows
     assert ("| task | agent | entropy at 300k | at 1000k | buffer's best at 300k | at 1000k | steps an episode, "
@@ -242,7 +245,8 @@ def test_the_same_imitation_time_comes_from_the_runs_explore_steps_and_mixed_sta
     made, doc = make_doc(store)
     assert made.returncode == 0, made.stderr
     assert "## The same time in imitation: EE at 1M beside ppo_gasil at 800k" in doc
-    assert "| task | agent | buffer's best at 200k | return after 800k steps of imitation (ppo_gasil: at 800k;" in doc
+    assert "| task | agent | buffer's best at 200k | return after 800k steps of imitation (ppo_gasil and " \
+           "ee_imitate_only: at 800k;" in doc
     assert "| task | agent | entropy at 200k | at 1000k | buffer's best at 200k | at 1000k |" in doc
 
 
