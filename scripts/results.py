@@ -58,6 +58,7 @@ REFERENCE = "ppo_gasil"
 REPO = Path(__file__).resolve().parents[1]
 AGENT_FILES = ["ppo.py", "ppo_rnd.py", "ppo_gasil.py", "ee_ppo.py", "wrappers.py"]  # the code a run's numbers depend on
 MAIN_TASKS = ["Hopper-v5", "Walker2d-v5", "HalfCheetah-v5"]  # where the paper claims EE wins
+FIG3_TASKS = MAIN_TASKS + ["Swimmer-v5", "Ant-v5", "Humanoid-v5"]
 
 
 class Grid(NamedTuple):
@@ -68,14 +69,13 @@ class Grid(NamedTuple):
 
 
 GRIDS = {
-    "fig3": Grid("Fig. 3: the five agents on the six tasks (issue 13)", plot.FIGURES["3"],
-                 MAIN_TASKS + ["Swimmer-v5", "Ant-v5", "Humanoid-v5"], plot.BASELINES),
+    "fig3": Grid("Fig. 3: the five agents on the six tasks (issue 13)", plot.FIGURES["3"], FIG3_TASKS, plot.BASELINES),
     "fig4": Grid("Fig. 4: the exploration-stage ablations (issue 14)", plot.FIGURES["4"], MAIN_TASKS, plot.BASELINES),
     "fig5": Grid("Fig. 5: direct mixing, beta 1 to 16 (issue 14)", plot.FIGURES["5"], MAIN_TASKS, plot.BASELINES),
     "adaptive": Grid("Adaptive nu beside the paper's schedules (issue 15)",
                      ["ee_adaptive", "ee_first_exp", "ee_interval"], MAIN_TASKS, ["ee_first_exp", "ee_interval"]),
     "imitate": Grid("Imitation from the first step: EE's reward without its exploration stage (ours)",
-                    ["ee_imitate_only", "ee_first_exp", "ppo_gasil"], MAIN_TASKS, ["ee_first_exp", "ppo_gasil"]),
+                    ["ee_imitate_only", "ee_first_exp", "ppo_gasil"], FIG3_TASKS, ["ee_first_exp", "ppo_gasil"]),
 }
 OURS = {"adaptive": "ee_adaptive", "imitate": "ee_imitate_only"}  # grids not in the paper -> the agent each is for
 EE_AGENTS, BASELINES = ["ee_interval", "ee_first_exp"], plot.BASELINES  # claims (a), (b) and (d)
@@ -241,13 +241,10 @@ def claim_c(records: Records, randoms: dict[str, float], stds: dict[str, float])
             cells.append(f"{agent} {with_ci(ends.mean(), low, high, 1)}")
         lines.append(f"- {env}: fails below {threshold:.1f} (random {randoms[env]:.1f} + {RANDOM_STDS} × "
                      f"{stds[env]:.1f}); mean final return [95% CI]: " + "; ".join(cells))
-    table = [f"| {env} | {agent} | {standing(group, (STEPS,))} |" for env in FAILING_TASKS for agent in plot.FIGURES["3"]
-             if (group := cell_records(records, env, agent))]
+    table = standing_at_end(records, FAILING_TASKS, plot.FIGURES["3"])
     if table:  # how an agent fails: as wide as it started, or narrow about a costly mean; living long or falling
         lines += ["", f"Where each stands at {STEPS // 1000}k, as in the table of where each policy stands below: its "
-                  "entropy, its buffer's best and how many steps its episodes last in the last 10%.", "",
-                  f"| task | agent | entropy at {STEPS // 1000}k | buffer's best at {STEPS // 1000}k | steps an episode, "
-                  "last 10% |", "|---|---|---|---|---|", *table]
+                  "entropy, its buffer's best and how many steps its episodes last in the last 10%.", "", *table]
     answer = pending(records, plot.FIGURES["3"], FAILING_TASKS)
     if not answer:
         answer = "yes" if all(below) else "no" if any(above) else "unclear"
@@ -369,6 +366,15 @@ def standing(group: list[dict], ends: tuple[int, ...]) -> str:
     lengths = np.array([r["flags"]["total_timesteps"] / 10 / r["final_episodes"] for r in group])
     return " | ".join(["none logged" if np.isnan(v).all() else mean_std(v, digits)
                        for v, digits in zip(values, [2] * len(ends) + [1] * len(ends))] + [mean_std(lengths, 0)])
+
+
+def standing_at_end(records: Records, tasks: list[str], agents: list[str]) -> list[str]:
+    """A table of where each agent's policies stand at the end (entropy, buffer's best, steps an episode) on these
+    tasks, a row per cell with records; none where no cell has any."""
+    rows = [f"| {env} | {agent} | {standing(group, (STEPS,))} |" for env in tasks for agent in agents
+            if (group := cell_records(records, env, agent))]
+    return [f"| task | agent | entropy at {STEPS // 1000}k | buffer's best at {STEPS // 1000}k | steps an episode, "
+            "last 10% |", "|---|---|---|---|---|", *rows] if rows else []
 
 
 def imitation_time(records: Records) -> list[str]:
@@ -514,7 +520,9 @@ def claims(records: Records, randoms: dict[str, float], stds: dict[str, float]) 
                            "differs from ppo_gasil in two ways, its reward (r_im alone, against GASIL's r_ext + alpha r_im, Eq. 6) "
                            "and its start (a policy that explored for 300k steps); this agent keeps the first and drops "
                            "the second. Level with ee_first_exp: the staged start adds nothing these runs can see; "
-                           "short of it: the start matters. Against ppo_gasil: whether the reward alone beats GASIL's.",
+                           "short of it: the start matters. Against ppo_gasil: whether the reward alone beats GASIL's. "
+                           "Answered on the three tasks of claim (a), where EE is said to win; its runs on Fig. 3's "
+                           "other three tasks are in its figure and per-task table at the end of this page.",
                            imitate), "",
             *evaluation(records)]
 
@@ -674,6 +682,10 @@ def grid_section(records: Records, name: str, grid: Grid, out: Path, random_path
         lines += improvement_table(records, grid.tasks, [OURS[name]], grid.baselines)[1]
     if name == "adaptive":
         lines += late_exploration(records, randoms)
+    other_tasks = [env for env in grid.tasks if env not in MAIN_TASKS]
+    if name == "imitate" and (table := standing_at_end(records, other_tasks, grid.agents)):
+        lines += ["", f"On the other tasks, where each policy stands at {STEPS // 1000}k (on the main tasks: the table "
+                  "of where each policy stands, above):", "", *table]
     return lines
 
 

@@ -71,7 +71,7 @@ def test_a_complete_fig3_grid_where_ee_clearly_wins_answers_the_claims_by_their_
             write_cell(store, env, agent, level + ends)
         write_cell(store, env, "ee_adaptive", 1050 + ends)  # between the paper's two schedules
         write_cell(store, env, "ee_imitate_only", 1100 + ends)  # level with ee_first_exp, seed for seed
-    for agent in plot.FIGURES["3"]:  # Swimmer: everyone at one level; Ant and Humanoid: everyone near random
+    for agent in plot.FIGURES["3"] + ["ee_imitate_only"]:  # Swimmer: all at one level; Ant, Humanoid: near random
         write_cell(store, "Swimmer-v5", agent, 50 + ends)
         for env in ("Ant-v5", "Humanoid-v5"):
             write_cell(store, env, agent, RANDOM[env][0] + ends)
@@ -109,8 +109,9 @@ def test_a_complete_fig3_grid_where_ee_clearly_wins_answers_the_claims_by_their_
     assert row.startswith("0.50 [") and row.endswith("] | 1.00 [1.00, 1.00] |")
     assert "ee_adaptive" not in grid and "explores after" not in grid  # adaptive's own table stays its own
     assert "\n| Hopper-v5 | ee_imitate_only | none logged | none logged |" in doc  # where its policy stands
-    assert "- **Imitation from the first step: EE's reward without its exploration stage (ours)**: 45 of 45 runs" in doc
-    assert "- Commits: `abcdef0` (180 runs)\n- Machines (CPU): Test CPU A (180 runs)\n" in doc
+    assert grid.split("On the other tasks, where each policy stands at 1000k")[1].count(" | ee_imitate_only | ") == 3
+    assert "- **Imitation from the first step: EE's reward without its exploration stage (ours)**: 90 of 90 runs" in doc
+    assert "- Commits: `abcdef0` (195 runs)\n- Machines (CPU): Test CPU A (195 runs)\n" in doc
     assert "More than one commit" not in doc
 
 
