@@ -58,7 +58,8 @@ REFERENCE = "ppo_gasil"
 REPO = Path(__file__).resolve().parents[1]
 AGENT_FILES = ["ppo.py", "ppo_rnd.py", "ppo_gasil.py", "ee_ppo.py", "wrappers.py"]  # the code a run's numbers depend on
 MAIN_TASKS = ["Hopper-v5", "Walker2d-v5", "HalfCheetah-v5"]  # where the paper claims EE wins
-FIG3_TASKS = MAIN_TASKS + ["Swimmer-v5", "Ant-v5", "Humanoid-v5"]
+SWIMMER, FAILING_TASKS = "Swimmer-v5", ["Ant-v5", "Humanoid-v5"]  # claims (b) and (c)
+FIG3_TASKS = MAIN_TASKS + [SWIMMER] + FAILING_TASKS
 
 
 class Grid(NamedTuple):
@@ -79,7 +80,6 @@ GRIDS = {
 }
 OURS = {"adaptive": "ee_adaptive", "imitate": "ee_imitate_only"}  # grids not in the paper -> the agent each is for
 EE_AGENTS, BASELINES = ["ee_interval", "ee_first_exp"], plot.BASELINES  # claims (a), (b) and (d)
-SWIMMER, FAILING_TASKS = "Swimmer-v5", ["Ant-v5", "Humanoid-v5"]  # claims (b) and (c)
 ORDER_TASKS = MAIN_TASKS + [SWIMMER]  # claim (d): where the paper's agents learn, so an order of finals means something
 EQUIVALENCE_MARGIN = 0.2  # claim (b): "about GASIL's level" is within 20% of GASIL's gain over the random policy
 RANDOM_STDS = 2  # claim (c): failing is ending below the random return + 2 of its episodes' stds
@@ -682,8 +682,8 @@ def grid_section(records: Records, name: str, grid: Grid, out: Path, random_path
         lines += improvement_table(records, grid.tasks, [OURS[name]], grid.baselines)[1]
     if name == "adaptive":
         lines += late_exploration(records, randoms)
-    other_tasks = [env for env in grid.tasks if env not in MAIN_TASKS]
-    if name == "imitate" and (table := standing_at_end(records, other_tasks, grid.agents)):
+    if name == "imitate" and (table := standing_at_end(records, [env for env in grid.tasks if env not in MAIN_TASKS],
+                                                       grid.agents)):
         lines += ["", f"On the other tasks, where each policy stands at {STEPS // 1000}k (on the main tasks: the table "
                   "of where each policy stands, above):", "", *table]
     return lines
