@@ -1195,6 +1195,9 @@ def check_video(env_id: str) -> None:
         import moviepy  # noqa: F401  (RecordVideo writes MP4 through it)
     except ImportError:
         sys.exit('error: --capture-video needs moviepy: pip install -e ".[video]"')
+    # torch's CUDA builds ship triton, which bundles its own LLVM; torch imports it at the first optimizer.
+    # Loaded after EGL's Mesa (which brings another LLVM), it segfaults; loaded first, both work.
+    import torch._dynamo  # noqa: F401
     try:
         env = gym.make(env_id, render_mode="rgb_array")
         env.reset(seed=0)
