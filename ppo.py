@@ -45,6 +45,7 @@ from collections import deque
 from contextlib import contextmanager
 from dataclasses import dataclass
 from functools import partial
+from typing import Literal
 
 import gymnasium as gym
 import numpy as np
@@ -53,7 +54,7 @@ import torch.nn as nn
 import tyro
 from torch.utils.tensorboard import SummaryWriter
 
-from wrappers import EpisodicReward
+from wrappers import EnvpoolVectorEnv, EpisodicReward
 
 
 @dataclass
@@ -82,6 +83,10 @@ class Args:
     capture_video: bool = False
     """record videos of each seed's first env (CleanRL's schedule: episodes 0, 1, 8, 27, ..., 1000, then every
     1000th) into its run directory's videos/ (needs moviepy and offscreen OpenGL, e.g. MUJOCO_GL=egl)"""
+    env_backend: Literal["auto", "envpool", "gymnasium"] = "auto"
+    """what steps the envs: envpool (the same MuJoCo tasks stepped in C++, about half the CPU per step) or
+    Gymnasium's SyncVectorEnv; auto takes envpool where it is installed and has the task, and Gymnasium
+    with --capture-video (envpool does not render). Evaluation always runs on Gymnasium's own task."""
     eval_episodes: int = 10
     """after training, this many deterministic episodes per seed (mean action, frozen observation
     statistics), logged as eval/episodic_return; 0 skips them"""
@@ -141,16 +146,20 @@ def make_env(env_id: str, episodic: bool, video_dir: str | None = None):
     return thunk
 
 
-def make_envs(env_id: str, episodic: bool, num_envs: int, video_dirs: dict[int, str]) -> gym.vector.SyncVectorEnv:
+def make_envs(env_id: str, episodic: bool, num_envs: int, video_dirs: dict[int, str], backend: str):
     """All the seeds' envs in one vector env: env j of seed k is env k * (envs per seed) + j; env i
-    records videos into video_dirs[i], where given.
+    records videos into video_dirs[i], where given (Gymnasium's backend only).
 
     SAME_STEP autoreset: the step that ends an episode already returns the next episode's first
     observation (the last one is in infos["final_obs"]), so no dummy cross-episode transition exists.
+    envpool's backend gives the same (see wrappers.EnvpoolVectorEnv).
     """
     try:
-        envs = gym.vector.SyncVectorEnv([make_env(env_id, episodic, video_dirs.get(i)) for i in range(num_envs)],
-                                        autoreset_mode=gym.vector.AutoresetMode.SAME_STEP, copy=False)
+        if backend == "envpool":
+            envs = EnvpoolVectorEnv(env_id, episodic, num_envs)
+        else:
+            envs = gym.vector.SyncVectorEnv([make_env(env_id, episodic, video_dirs.get(i)) for i in range(num_envs)],
+                                            autoreset_mode=gym.vector.AutoresetMode.SAME_STEP, copy=False)
     except gym.error.Error as error:  # e.g. a registered task whose dependencies are not installed
         sys.exit(f"error: --env {env_id} cannot be made: {str(error).splitlines()[0]}")
     check_spaces(envs, env_id)
@@ -407,7 +416,8 @@ def main() -> None:
 
     # One vector env for all the seeds: env j of seed k is env k * num_envs + j; each seed's first films.
     video_dirs = {k * num_envs: os.path.join(run_dir, "videos") for k, run_dir in enumerate(run_dirs)}
-    envs = make_envs(args.env, args.episodic, num_seeds * num_envs, video_dirs if args.capture_video else {})
+    envs = make_envs(args.env, args.episodic, num_seeds * num_envs, video_dirs if args.capture_video else {},
+                     args.env_backend)
     obs_dim = envs.single_observation_space.shape[0]
     act_dim = envs.single_action_space.shape[0]
     act_low, act_high = envs.single_action_space.low, envs.single_action_space.high
@@ -674,6 +684,13 @@ def start_run(script: str) -> tuple[Args, list[int], list[str], list[dict] | Non
         run_dirs, checkpoints = load_checkpoints(args.resume, script)
         args = resumed_args(args, checkpoints[0], given_flags(sys.argv[1:]))
     check_args(args)
+    if args.env_backend == "auto":  # resolved before anything is saved: the run's flags say what stepped it
+        args.env_backend = "envpool" if not args.capture_video and envpool_has(args.env) else "gymnasium"
+    elif args.env_backend == "envpool" and args.capture_video:
+        sys.exit("error: --capture-video needs --env-backend gymnasium or auto: envpool does not render")
+    elif args.env_backend == "envpool" and not envpool_has(args.env):
+        sys.exit(f"error: --env-backend envpool: envpool is not installed or lacks {args.env} (pip install envpool, "
+                 "or --env-backend gymnasium)")
     seeds = [args.seed + index for index in range(args.num_seeds)]
     run_names = [f"{args.env}__{args.exp_name}__{seed}__{int(time.time())}" for seed in seeds]
     if not args.resume:
@@ -696,6 +713,14 @@ def start_run(script: str) -> tuple[Args, list[int], list[str], list[dict] | Non
     if args.capture_video:
         check_video(args.env)
     return args, seeds, run_dirs, checkpoints, wandb_id
+
+
+def envpool_has(env_id: str) -> bool:
+    try:
+        import envpool
+    except ImportError:
+        return False
+    return env_id in envpool.list_all_envs()
 
 
 def check_video(env_id: str) -> None:
@@ -925,10 +950,15 @@ def provenance() -> dict:
         with open("/proc/cpuinfo") as file:
             cpu = next((line.split(":", 1)[1].strip() for line in file if line.startswith("model name")), cpu)
     import mujoco  # imported here: gymnasium imports it only when a MuJoCo task is made
+    try:
+        import envpool
+    except ImportError:
+        envpool = None
 
     return {"commit": git("rev-parse", "HEAD") or "unknown", "dirty": bool(git("status", "--porcelain", "--untracked-files=no")),
             "python": platform.python_version(), "torch": str(torch.__version__), "gymnasium": gym.__version__,
-            "mujoco": mujoco.__version__, "numpy": np.__version__, "cpu": cpu}
+            "mujoco": mujoco.__version__, "numpy": np.__version__,
+            "envpool": envpool.__version__ if envpool else None, "cpu": cpu}
 
 
 def given_flags(argv: list[str]) -> set[str]:
@@ -946,7 +976,8 @@ def resumed_args(given: Args, checkpoint: dict, written: set[str]) -> Args:
     run: continuing with other flags (another env, say) would silently be another experiment. A flag
     counts as given if it was written on the command line (even with its default value) or differs
     from its default."""
-    saved = Args(**{**checkpoint["args"], **{name: getattr(given, name) for name in RESUME_MAY_CHANGE}})
+    # A run made before the envpool backend existed stepped Gymnasium's envs, and goes on doing so.
+    saved = Args(**{"env_backend": "gymnasium", **checkpoint["args"], **{name: getattr(given, name) for name in RESUME_MAY_CHANGE}})
     defaults = Args()
     for name, value in vars(given).items():
         if (name in written or value != getattr(defaults, name)) and value != getattr(saved, name):

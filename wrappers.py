@@ -14,7 +14,10 @@ stays correct there too (the dummy step goes through ``reset()``, not ``step()``
 have to skip that transition, which is why the scripts choose SAME_STEP.
 """
 
+from functools import partial
+
 import gymnasium as gym
+import numpy as np
 
 
 class EpisodicReward(gym.Wrapper):
@@ -37,3 +40,63 @@ class EpisodicReward(gym.Wrapper):
         info["external_reward"] = float(reward)
         episodic_reward = self.episode_sum if (terminated or truncated) else 0.0
         return obs, episodic_reward, terminated, truncated, info
+
+
+class EnvpoolVectorEnv:
+    """The same tasks as ``SyncVectorEnv`` (SAME_STEP autoreset) over ``RecordEpisodeStatistics`` and
+    ``EpisodicReward``, stepped in C++ by envpool: what the agent scripts read of such a vector env, at
+    about half its CPU cost per step (docs/speed.md).
+
+    envpool's MuJoCo v5 tasks are Gymnasium's (the same model files, observations, rewards, termination
+    and 1,000-step limit; ``tests/test_envpool.py`` checks them against Gymnasium step by step). Three
+    differences are bridged here: envpool resets an env on the step *after* its episode ends (NEXT_STEP),
+    so that reset is asked for at once, for the ended envs only, and its observation returned in the
+    ending step, the last observation in ``infos["final_obs"]``; envpool takes its seeds when made, so
+    ``reset(seed=...)`` makes the pool (each env seeded once, as ``reset(seed=...)`` seeds Gymnasium's);
+    and its rewards are float32, widened here to float64 before they are summed. The reset noise is the
+    task's own distribution, drawn from envpool's generator, not numpy's: the episodes are the same task,
+    not the same numbers as Gymnasium's.
+    """
+
+    def __init__(self, env_id: str, episodic: bool, num_envs: int, **task_kwargs):
+        import envpool
+
+        self.make_pool = partial(envpool.make_gymnasium, env_id, num_envs=num_envs, **task_kwargs)
+        reference = gym.make(env_id, **task_kwargs)  # the spaces as Gymnasium gives them (envpool's are the same shapes)
+        self.single_observation_space, self.single_action_space = reference.observation_space, reference.action_space
+        reference.close()
+        self.episodic, self.num_envs, self.pool = episodic, num_envs, None
+        self.reset_action = np.zeros((num_envs, *self.single_action_space.shape))  # ignored: envpool resets
+
+    def reset(self, seed: list[int]):
+        if self.pool is not None:
+            self.pool.close()
+        self.pool = self.make_pool(env_seed=list(seed))
+        obs, _ = self.pool.reset()
+        self.episode_return, self.episode_length = np.zeros(self.num_envs), np.zeros(self.num_envs, dtype=np.int64)
+        return obs, {}
+
+    def step(self, actions: np.ndarray):
+        obs, reward, terminations, truncations, _ = self.pool.step(actions)
+        reward = reward.astype(np.float64)
+        self.episode_return += reward
+        self.episode_length += 1
+        dones = terminations | truncations
+        if not dones.any():
+            return obs, (np.zeros(self.num_envs) if self.episodic else reward), terminations, truncations, {}
+        ended = np.flatnonzero(dones)
+        final_obs = np.empty(self.num_envs, dtype=object)
+        final_obs[ended] = list(obs[ended])
+        infos = {"final_obs": final_obs, "final_info": {"_episode": dones, "episode": {
+            "r": np.where(dones, self.episode_return, 0.0), "l": np.where(dones, self.episode_length, 0)}}}
+        if self.episodic:
+            reward = infos["final_info"]["episode"]["r"]
+        reset_obs, _, _, _, reset_info = self.pool.step(self.reset_action[ended], ended)
+        obs = obs.copy()
+        obs[reset_info["env_id"]] = reset_obs
+        self.episode_return[ended], self.episode_length[ended] = 0.0, 0
+        return obs, reward, terminations, truncations, infos
+
+    def close(self) -> None:
+        if self.pool is not None:
+            self.pool.close()

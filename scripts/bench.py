@@ -1,8 +1,17 @@
 """Benchmark: the raw environment step rate and each agent script's SPS and peak memory, in one run,
-for 1 seed and for several seeds side by side in one process (--num-seeds).
+for 1 seed and for several seeds side by side in one process (--num-seeds); or, with --campaign, the
+machine's rate on the campaign's workload against an older commit's.
 
     python scripts/bench.py                      # Hopper-v5, 40,960 steps per seed, --num-seeds 1 2 5 10
     python scripts/bench.py --steps 102400 --env Walker2d-v5 --num-seeds 1 5
+    python scripts/bench.py --campaign --baseline a7f3e9a    # the campaign's workload, this tree against a7f3e9a
+
+--campaign runs what the campaign runs: two processes at once (one per core), each `ee_ppo.py --schedule
+first_exp --num-seeds 5` or `ppo_gasil.py --num-seeds 5`, on Hopper-v5, Walker2d-v5 and HalfCheetah-v5. Each
+(task, workload) is measured --rounds times for the baseline commit (checked out into a temporary git worktree)
+and for this tree, alternately and in ABBA order, so that a machine whose speed drifts weighs on both alike.
+The machine's rate is the sum over the two processes of seeds x SPS; the table gives each round's pair of
+rates, their ratio, and the raw env rates (Gymnasium's single env, envpool's 5 envs) measured in the same run.
 
 Each script runs as a user would run it (its default hyper-parameters, one torch thread), one process
 at a time, so the figures are comparable with each other and with the raw rate measured in the same
@@ -15,6 +24,7 @@ size, also as a ratio to S x the 1-seed process's. A benchmark, not a test: it a
 """
 
 import argparse
+import contextlib
 import os
 import re
 import subprocess
@@ -44,17 +54,85 @@ def raw_step_rate(env_id: str, steps: int) -> float:
     return steps / (time.perf_counter() - start)
 
 
-def run_agent(script: str, env_id: str, steps: int, num_seeds: int, runs_dir: str) -> tuple[int, float]:
-    """Run one agent script; return its final SPS (per seed) and its peak RSS in MB."""
-    process = subprocess.Popen([sys.executable, str(REPO / script), "--env", env_id, "--total-timesteps",
-                                str(steps), "--num-seeds", str(num_seeds), "--runs-dir", runs_dir], cwd=REPO,
-                               stdout=subprocess.PIPE,
-                               stderr=subprocess.STDOUT, text=True)
+def envpool_step_rate(env_id: str, steps: int, num_envs: int = 5) -> float:
+    """Env-steps per second of envpool's backend (wrappers.EnvpoolVectorEnv) with uniformly random actions."""
+    sys.path.insert(0, str(REPO))
+    from wrappers import EnvpoolVectorEnv
+
+    envs = EnvpoolVectorEnv(env_id, True, num_envs)
+    envs.reset(seed=list(range(num_envs)))
+    space = envs.single_action_space
+    actions = np.random.default_rng(0).uniform(space.low, space.high, (steps // num_envs, num_envs, *space.shape))
+    start = time.perf_counter()
+    for action in actions.astype(np.float32):
+        envs.step(action)
+    envs.close()
+    return len(actions) * num_envs / (time.perf_counter() - start)
+
+
+def start_agent(code: Path, script: str, env_id: str, steps: int, num_seeds: int, runs_dir: str,
+                extra: list[str] = ()) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, str(code / script), "--env", env_id, "--total-timesteps", str(steps),
+                             "--num-seeds", str(num_seeds), "--runs-dir", runs_dir, "--eval-episodes", "0", *extra],
+                            cwd=code, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
+def finish_agent(process: subprocess.Popen, script: str) -> tuple[int, float]:
+    """Wait for an agent script; return its final SPS (per seed) and its peak RSS in MB."""
     output = process.stdout.read()
     _, status, usage = os.wait4(process.pid, 0)
     if status != 0:
         sys.exit(f"error: {script} failed:\n{output}")
     return int(re.findall(r"SPS\s+(\d+)", output)[-1]), usage.ru_maxrss / 1024  # ru_maxrss is in KiB on Linux
+
+
+def run_agent(script: str, env_id: str, steps: int, num_seeds: int, runs_dir: str) -> tuple[int, float]:
+    return finish_agent(start_agent(REPO, script, env_id, steps, num_seeds, runs_dir), script)
+
+
+CAMPAIGN_TASKS = ["Hopper-v5", "Walker2d-v5", "HalfCheetah-v5"]
+CAMPAIGN_WORKLOADS = [("ee_ppo.py", ["--schedule", "first_exp"]), ("ppo_gasil.py", [])]
+
+
+@contextlib.contextmanager
+def checkout(commit: str):
+    """The commit's tree in a temporary git worktree, removed afterwards."""
+    with tempfile.TemporaryDirectory() as parent:
+        tree = Path(parent) / "tree"
+        added = subprocess.run(["git", "-C", str(REPO), "worktree", "add", "--detach", str(tree), commit],
+                               capture_output=True, text=True)
+        if added.returncode != 0:
+            sys.exit(f"error: --baseline {commit}: {added.stderr.strip().splitlines()[-1]}")
+        try:
+            yield tree
+        finally:
+            subprocess.run(["git", "-C", str(REPO), "worktree", "remove", "--force", str(tree)], capture_output=True)
+
+
+def machine_rate(code: Path, script: str, extra: list[str], env_id: str, steps: int, runs_dir: str) -> int:
+    """Seed-steps per second of the machine running two 5-seed processes of the script at once."""
+    processes = [start_agent(code, script, env_id, steps, 5, tempfile.mkdtemp(dir=runs_dir), extra) for _ in range(2)]
+    return sum(5 * finish_agent(process, script)[0] for process in processes)
+
+
+def campaign(baseline: str, steps: int, rounds: int, tasks: list[str]) -> None:
+    print(f"{steps} steps per seed, two 5-seed processes at once, {os.cpu_count()} CPUs; baseline {baseline}, "
+          f"this tree {subprocess.run(['git', '-C', str(REPO), 'rev-parse', '--short', 'HEAD'], capture_output=True, text=True).stdout.strip()}"
+          f"{' (uncommitted changes)' if subprocess.run(['git', '-C', str(REPO), 'status', '--porcelain', '--untracked-files=no'], capture_output=True, text=True).stdout else ''}")
+    print("| task | workload | raw env (Gymnasium, 1 env) | raw env (envpool, 5 envs) | baseline, per round | this tree, "
+          "per round | this tree / baseline |")
+    print("|---|---|---|---|---|---|---|")
+    with checkout(baseline) as old, tempfile.TemporaryDirectory() as runs_dir:
+        for env_id in tasks:
+            raw, raw_envpool = raw_step_rate(env_id, steps), envpool_step_rate(env_id, steps)
+            for script, extra in CAMPAIGN_WORKLOADS:
+                rates = {old: [], REPO: []}
+                for round_index in range(rounds):
+                    for code in ((old, REPO) if round_index % 2 == 0 else (REPO, old)):
+                        rates[code].append(machine_rate(code, script, extra, env_id, steps, runs_dir))
+                workload = " ".join([script, *extra, "--num-seeds 5"])
+                print(f"| {env_id} | `{workload}` | {raw:.0f} | {raw_envpool:.0f} | {', '.join(map(str, rates[old]))} | "
+                      f"{', '.join(map(str, rates[REPO]))} | {sum(rates[REPO]) / sum(rates[old]):.2f} |", flush=True)
 
 
 def main() -> None:
@@ -64,7 +142,19 @@ def main() -> None:
     parser.add_argument("--agents", nargs="+", default=[a for a in AGENTS if (REPO / a).exists()])
     parser.add_argument("--num-seeds", nargs="+", type=int, default=[1, 2, 5, 10],
                         help="seeds per process to measure (1 is always measured first, as the reference)")
+    parser.add_argument("--campaign", action="store_true",
+                        help="the campaign's workload (two 5-seed processes at once) against --baseline")
+    parser.add_argument("--baseline", default="a7f3e9a", help="with --campaign: the commit to compare against")
+    parser.add_argument("--rounds", type=int, default=2, help="with --campaign: measurements of each commit")
+    parser.add_argument("--tasks", nargs="+", default=CAMPAIGN_TASKS, help="with --campaign: the tasks")
     args = parser.parse_args()
+    if args.campaign:
+        if args.steps < 2048 or args.rounds < 1:
+            parser.error(f"--steps must be at least 2048 and --rounds at least 1, got {args.steps} and {args.rounds}")
+        if unknown := [env for env in args.tasks if env not in gym.registry]:
+            parser.error(f"unknown task {unknown[0]!r}")
+        campaign(args.baseline, args.steps, args.rounds, args.tasks)
+        return
     if args.env not in gym.registry:
         parser.error(f"unknown --env {args.env!r}")
     if args.steps < 2048:

@@ -103,8 +103,9 @@ def test_random_mode_takes_random_actions_and_updates_the_policy_only_on_its_own
             return gym.wrappers.TransformAction(env, lambda a: executed.append(np.array(a)) or a, env.action_space)
         return thunk
 
-    monkeypatch.setattr(ee_ppo, "make_env", recording_make_env)
-    flags = SHORT + ["--schedule", "first_exp", "--explore-steps", "1024", "--explore-mode", "random", "--eval-episodes", "0"]
+    monkeypatch.setattr(ee_ppo, "make_env", recording_make_env)  # Gymnasium's envs, whose actions can be recorded
+    flags = SHORT + ["--schedule", "first_exp", "--explore-steps", "1024", "--explore-mode", "random", "--eval-episodes", "0",
+                     "--env-backend", "gymnasium"]
     scalars = read_scalars(run_main("ee_ppo", flags, tmp_path, monkeypatch))
     actions = np.array(executed)
     assert len(actions) == 2048  # the training steps, and nothing else
