@@ -10,7 +10,8 @@ agent scripts name them; the agent is the run's --exp-name, which scripts/sweep.
 compact record (`*.json`, from scripts/records.py), groups runs by (env, agent), and averages
 `charts/episodic_return` over the episodes that end in each of --points equal bins of steps, carrying
 the last value over an empty bin (a record's curve is already binned: its bins are read as episodes at
-their ends). One panel per env shows, per agent, the mean over seeds with a band of one std. It writes
+their ends). One panel per env, three to a row (in the order of --envs, else by name), shows, per agent, the
+mean over seeds with a band of one std, and one legend below the panels serves them all. It writes
 OUT.png, and OUT.csv and OUT.md with, per env and agent: the seed count, the final return (each seed's
 mean over the episodes in its last 10% of steps) as mean ± std (ddof 1) over seeds, each seed's final,
 and an interval where one means something: with 5 or more seeds a 95% stratified-bootstrap CI of the
@@ -20,11 +21,14 @@ as a bootstrap of so few values is no 95% interval; with 1 none.
 Stage switches of the EE agents (the paper's Fig. 3 marks them): a run's switches are where its nu curve
 (`charts/nu`, each rollout's fraction of exploration-stage transitions; a record's `curves.nu`, its bins
 read at their ends) crosses 0.5 between consecutive logged points, at the first point on the new side:
-explore -> imitate (↓) from >= 0.5 to < 0.5, imitate -> explore (↑) the other way. On the agent's panel,
-in its colour: where all its seeds switch at the same steps (the interval and first_exp schedules), a thin
-dashed vertical line at each switch; where they differ (adaptive), a tick near the panel's bottom edge for
-each switch of each seed. The marks do not say the direction; OUT.md does, below the per-task table: a
-line per env and agent that switches, its steps to 10k, once for all seeds where they are the same.
+explore -> imitate (↓) from >= 0.5 to < 0.5, imitate -> explore (↑) the other way. On the agent's panel:
+where all its seeds switch at the same steps (the interval and first_exp schedules), its exploration stages
+are shaded, each logged point standing for the steps since the one before it (a record's bin, a rollout), so
+that first_exp's stage ends at 300k, not at the first point past it; in the agent's colour, or in grey
+where several agents explore over the same steps (Fig. 4's three). Where its seeds differ (adaptive), a tick
+near the panel's bottom edge for each switch of each seed, in its colour. OUT.md says the switches, below
+the per-task table: a line per env and agent that switches, its steps to 10k, once for all seeds where they
+are the same.
 
 Across tasks (OUT.md's second table, OUT_aggregate.csv), with runs on two or more tasks: per agent, the
 IQM of its normalised scores over its tasks and seeds, and for each EE agent (`ee_*`) not among the
@@ -63,7 +67,8 @@ from tensorboard.backend.event_processing.event_accumulator import EventAccumula
 
 matplotlib.use("Agg")  # headless: no display needed
 import matplotlib.pyplot as plt  # noqa: E402
-from matplotlib.ticker import EngFormatter  # noqa: E402
+from matplotlib.colors import to_hex  # noqa: E402
+from matplotlib.ticker import EngFormatter, MaxNLocator  # noqa: E402
 
 RUN_NAME = re.compile(r"^(?P<env>.+?)__(?P<agent>.+)__(?P<seed>\d+)__\d+(?:_\d+)?$")
 TAG = "charts/episodic_return"
@@ -76,9 +81,19 @@ FIGURES = {
 }
 # What the EE agents (`ee_*`) are compared with across tasks, where plotted (--baselines' default).
 BASELINES = ["ppo", "ppo_rnd", "ppo_gasil"]
+# Each named agent keeps its colour in every figure; direct mixing's betas go dark to light as beta rises.
+# Any other agent takes the next colour of matplotlib's cycle not used here.
+COLOURS = {"ppo": "tab:gray", "ppo_rnd": "tab:brown", "ppo_gasil": "tab:green", "ee_interval": "tab:orange",
+           "ee_first_exp": "tab:blue", "ee_no_exp": "tab:purple", "ee_random_exp": "tab:olive",
+           "ee_adaptive": "tab:pink", "ee_imitate_only": "tab:red",
+           **{f"direct_b{beta}": matplotlib.colormaps["plasma"](shade)
+              for beta, shade in zip((1, 2, 4, 8, 16), (0.0, 0.25, 0.5, 0.68, 0.82))}}
+COLUMNS = 3  # panels a row: six tasks make 2 x 3, readable at page width
+SHARED_STAGE = "0.5"  # the grey of an exploration stage that several agents share
 
 
 Switches = list[tuple[int, str]]  # a run's stage switches: (step, "↓" explore -> imitate or "↑" imitate -> explore)
+Spans = list[tuple[int, int]]  # the step ranges of a run's exploration stages: (first step, last step)
 
 
 def record_curve(record: dict, name: str) -> tuple[np.ndarray, np.ndarray]:
@@ -104,18 +119,34 @@ def stage_switches(steps: np.ndarray, nu: np.ndarray) -> Switches:
     return [(int(steps[i]), "↑" if exploring[i] else "↓") for i in firsts]
 
 
-Run = tuple[int, np.ndarray, np.ndarray, Switches, float]  # seed, steps, returns, stage switches, final return
+def exploring_spans(steps: np.ndarray, nu: np.ndarray) -> Spans:
+    """The step ranges a run spent mostly exploring (nu >= 0.5): each logged point stands for the steps since the
+    one before it (from step 0 for the first), and consecutive exploring points make one range."""
+    spans, starts = [], np.concatenate([[0], np.asarray(steps)[:-1]])
+    for start, end, exploring in zip(starts, steps, np.asarray(nu) >= 0.5):
+        if not exploring:
+            continue
+        if spans and spans[-1][1] == start:
+            spans[-1] = (spans[-1][0], int(end))
+        else:
+            spans.append((int(start), int(end)))
+    return spans
+
+
+# seed, steps, returns, stage switches, exploration stages, final return
+Run = tuple[int, np.ndarray, np.ndarray, Switches, Spans, float]
 
 
 def record_run(record: dict) -> Run:
     """A compact record as a run (without a nu curve, it has no stage switches)."""
-    return (record["seed"], *record_curve(record, "episodic_return"), stage_switches(*record_curve(record, "nu")),
+    nu = record_curve(record, "nu")
+    return (record["seed"], *record_curve(record, "episodic_return"), stage_switches(*nu), exploring_spans(*nu),
             record["final_return"])
 
 
 def load_runs(folders: list[Path]) -> dict[tuple[str, str], list[Run]]:
     """(env, agent) -> its runs, one for every run directory with events and every compact record under the
-    folders (a run without a nu curve has no stage switches)."""
+    folders (a run without a nu curve has no stage switches and no exploration stages)."""
     runs = defaultdict(list)
     for folder in folders:
         for path in sorted(folder.rglob("*.json")):
@@ -130,9 +161,9 @@ def load_runs(folders: list[Path]) -> dict[tuple[str, str], list[Run]]:
             if TAG not in events.Tags()["scalars"]:
                 continue
             steps, returns = scalar_curve(events, TAG)
-            runs[(match["env"], match["agent"])].append((int(match["seed"]), steps, returns,
-                                                         stage_switches(*scalar_curve(events, NU)),
-                                                         final_return(steps, returns)))
+            nu = scalar_curve(events, NU)
+            runs[(match["env"], match["agent"])].append((int(match["seed"]), steps, returns, stage_switches(*nu),
+                                                         exploring_spans(*nu), final_return(steps, returns)))
     return runs
 
 
@@ -142,23 +173,36 @@ def steps_text(step: int) -> str:
     return f"{rounded / 1e6:g}M" if rounded >= 1_000_000 else f"{rounded // 1000}k"
 
 
-def mark_switches(ax, by_seed: dict[int, Switches], colour: str) -> str:
-    """Draws one env and agent's stage switches (seed -> switches) on its panel in the agent's colour, and returns
-    them as OUT.md says them. Where every seed switches at the same steps: a thin dashed line a switch, and the
-    steps said once; else a tick a seed's switch near the panel's bottom edge (x in data, y in axes coordinates,
-    so it stays there as the panel rescales), and the steps said per seed."""
+def mark_switches(ax, by_seed: dict[int, Switches], colour: str, label: str) -> str:
+    """Returns one env and agent's stage switches (seed -> switches) as OUT.md says them: the steps said once
+    where every seed switches at the same steps (shade_stages then shades its stages), else per seed, each
+    switch then drawn as a tick near the panel's bottom edge in the agent's colour (x in data, y in axes
+    coordinates, so it stays there as the panel rescales; the first tick carries the legend's label)."""
     if len({tuple(switches) for switches in by_seed.values()}) == 1:
         (seed, switches), *others = by_seed.items()
-        for step, _ in switches:
-            ax.axvline(step, color=colour, linestyle="--", linewidth=0.8, alpha=0.7)
         said = {f"all {len(by_seed)} seeds" if others else f"seed {seed}": switches}
     else:
         for switches in by_seed.values():
             ax.plot([step for step, _ in switches], [0.03] * len(switches), marker="|", linestyle="none",
-                    color=colour, markersize=10, transform=ax.get_xaxis_transform())
+                    color=colour, markersize=10, transform=ax.get_xaxis_transform(),
+                    label=label if switches and label not in ax.get_legend_handles_labels()[1] else None)
         said = {f"seed {seed}": switches for seed, switches in by_seed.items()}
     return "; ".join(f"{who}: " + (" ".join(direction + steps_text(step) for step, direction in switches) or "none")
                      for who, switches in said.items())
+
+
+def shade_stages(ax, stages: list[tuple[str, str, Spans]]) -> None:
+    """Shades the exploration stages of the agents whose seeds all explore over the same steps, given as
+    (agent, colour, spans): in the agent's colour, or once in grey for agents that share the same stages."""
+    shared = defaultdict(list)  # spans -> (agent, colour), in the agents' order
+    for agent, colour, spans in stages:
+        if spans:
+            shared[tuple(spans)].append((agent, colour))
+    for spans, agents in shared.items():
+        colour = agents[0][1] if len(agents) == 1 else SHARED_STAGE
+        label = "exploration stage: " + ", ".join(agent for agent, _ in agents)
+        for i, (start, end) in enumerate(spans):
+            ax.axvspan(start, end, color=colour, alpha=0.15, linewidth=0, label=None if i else label)
 
 
 def binned_curve(steps: np.ndarray, returns: np.ndarray, edges: np.ndarray) -> np.ndarray:
@@ -328,49 +372,95 @@ def write_csv(path: Path, rows: list[dict]) -> None:
         writer.writerows(rows)
 
 
+def agent_colours(agents: list[str]) -> dict[str, str]:
+    """Each agent's colour: COLOURS' where it names the agent, else the next of matplotlib's cycle that no agent
+    here has."""
+    taken = {to_hex(COLOURS[agent]) for agent in agents if agent in COLOURS}
+    spare = iter([colour for colour in plt.rcParams["axes.prop_cycle"].by_key()["color"] if to_hex(colour) not in taken]
+                 + ["black"] * len(agents))
+    return {agent: COLOURS[agent] if agent in COLOURS else next(spare) for agent in agents}
+
+
 def write_plot(every_run: dict, agents: list[str], out: Path, points: int, title: str, reference: str,
-               random_path: Path, baselines: list[str], leave_out_unscaled: bool = False) -> list[str]:
+               random_path: Path, baselines: list[str], leave_out_unscaled: bool = False,
+               envs: list[str] | None = None) -> list[str]:
     """Draws the agents' runs among every_run ((env, agent) -> runs; the reference agent's too, when it is not
     plotted) and writes OUT.png, OUT.csv, OUT.md and, with an aggregate, OUT_aggregate.csv (across_tasks says
-    what leave_out_unscaled does); returns OUT.md's lines."""
+    what leave_out_unscaled does); returns OUT.md's lines. The panels and the table's rows go in the order of
+    envs, where given (then any other env with runs, by name), else by name."""
     runs = {key: value for key, value in every_run.items() if key[1] in agents}
-    envs = sorted({env for env, _ in runs})
+    found = sorted({env for env, _ in runs})
+    envs = [env for env in envs or [] if env in found] + [env for env in found if env not in (envs or [])]
     # Before anything is written: bad input to the normalisation ends the program here.
     aggregate, aggregate_lines = across_tasks(every_run, agents, reference, random_path, baselines, leave_out_unscaled)
 
-    figure, axes = plt.subplots(1, len(envs), figsize=(5 * len(envs), 4), squeeze=False)
-    rows, switch_lines = [], []
-    for ax, env in zip(axes[0], envs):
-        for agent in agents:
-            if (env, agent) not in runs:
-                continue
-            group = sorted(runs[(env, agent)], key=lambda run: run[0])
-            edges = np.linspace(0, min(steps.max() for _, steps, *_ in group), points + 1)
-            curves = np.array([binned_curve(steps, returns, edges) for _, steps, returns, *_ in group])
-            centres = (edges[:-1] + edges[1:]) / 2
-            mean, std = np.nanmean(curves, 0), np.nanstd(curves, 0)
-            (line,) = ax.plot(centres, mean, label=agent)
-            ax.fill_between(centres, mean - std, mean + std, alpha=0.2)
-            by_seed = {seed: switches for seed, *_, switches, _ in group}
-            if any(by_seed.values()):  # an EE agent's: its stages' switches, in its colour
-                switch_lines.append(f"- {env} {agent}: " + mark_switches(ax, by_seed, line.get_color()))
-            finals = np.array([final for *_, final in group])
-            low, high, method = interval(finals)
-            rows.append({"env": env, "agent": agent, "seeds": len(group), "final_mean": finals.mean(),
-                         "final_std": finals.std(ddof=1) if len(finals) > 1 else float("nan"),
-                         "finals": " ".join(f"{seed}:{final:.1f}" for (seed, *_), final in zip(group, finals)),
-                         "interval_low": low, "interval_high": high, "interval": method})
-        ax.set_title(env)
-        ax.set_xlabel("environment steps")
-        ax.xaxis.set_major_formatter(EngFormatter())  # 200k, 1M: readable in a narrow panel
-        ax.set_ylabel("episodic return")
-        ax.legend(fontsize="small")
-    if title:
-        figure.suptitle(textwrap.fill(title, 12 * figure.get_figwidth()), fontsize="medium")
-    figure.tight_layout()
-    out.parent.mkdir(parents=True, exist_ok=True)
-    figure.savefig(out.with_suffix(".png"), dpi=120)
-    plt.close(figure)  # a caller drawing several figures keeps one open at a time
+    colours = agent_colours(agents)
+    columns = min(COLUMNS, len(envs))
+    panel_rows = -(-len(envs) // columns)
+    with plt.rc_context({"font.size": 12, "axes.titlesize": 14, "legend.fontsize": 12.5}):
+        figure, axes = plt.subplots(panel_rows, columns, figsize=(4.0 * columns, 3.2 * panel_rows), squeeze=False)
+        rows, switch_lines = [], []
+        for i, (ax, env) in enumerate(zip(axes.flat, envs)):
+            stages = []  # (agent, colour, spans) of the agents whose seeds explore over the same steps
+            max_step = 0
+            for agent in agents:
+                if (env, agent) not in runs:
+                    continue
+                group = sorted(runs[(env, agent)], key=lambda run: run[0])
+                edges = np.linspace(0, min(steps.max() for _, steps, *_ in group), points + 1)
+                curves = np.array([binned_curve(steps, returns, edges) for _, steps, returns, *_ in group])
+                centres = (edges[:-1] + edges[1:]) / 2
+                max_step = max(max_step, edges[-1])
+                mean, std = np.nanmean(curves, 0), np.nanstd(curves, 0)
+                ax.plot(centres, mean, label=agent, color=colours[agent], linewidth=1.8)
+                ax.fill_between(centres, mean - std, mean + std, color=colours[agent], alpha=0.18, linewidth=0)
+                by_seed = {seed: switches for seed, _, _, switches, *_ in group}
+                if any(by_seed.values()):  # an EE agent's: its stages' switches
+                    switch_lines.append(f"- {env} {agent}: " + mark_switches(
+                        ax, by_seed, colours[agent], f"{agent}: each seed's stage switch"))
+                if len({tuple(spans) for *_, spans, _ in group}) == 1:  # every seed explores over the same steps
+                    stages.append((agent, colours[agent], group[0][4]))
+                finals = np.array([final for *_, final in group])
+                low, high, method = interval(finals)
+                rows.append({"env": env, "agent": agent, "seeds": len(group), "final_mean": finals.mean(),
+                             "final_std": finals.std(ddof=1) if len(finals) > 1 else float("nan"),
+                             "finals": " ".join(f"{seed}:{final:.1f}" for (seed, *_), final in zip(group, finals)),
+                             "interval_low": low, "interval_high": high, "interval": method})
+            shade_stages(ax, stages)
+            ax.set_title(env)
+            ax.xaxis.set_major_formatter(EngFormatter(sep=""))  # 200k, 1M: readable in a narrow panel
+            ax.xaxis.set_major_locator(MaxNLocator(5))
+            ax.set_xlim(0, max(ax.get_xlim()[1], max_step))
+            ax.grid(alpha=0.3, linewidth=0.5)
+            if i % columns == 0:
+                ax.set_ylabel("episodic return")
+            if i + columns >= len(envs):  # the last panel of its column
+                ax.set_xlabel("environment steps")
+        for ax in axes.flat[len(envs):]:
+            ax.set_visible(False)
+        handles = {}  # one legend for every panel: each agent's line, then its stages
+        for ax in axes.flat[:len(envs)]:
+            for handle, label in zip(*ax.get_legend_handles_labels()):
+                handles.setdefault(label, handle)
+        # Two rows of legend below the panels: the agents' lines, then the marks of their stages.
+        rows_of_labels = [[label for label in agents if label in handles], [label for label in handles if label not in agents]]
+        rows_of_labels = [labels for labels in rows_of_labels if labels]
+        row_height = 0.34  # inches
+        legend_height = row_height * len(rows_of_labels) + 0.1
+        title_lines = textwrap.wrap(title, int(9 * figure.get_figwidth())) if title else []
+        height = 3.2 * panel_rows + legend_height + 0.25 * len(title_lines)
+        figure.set_size_inches(figure.get_figwidth(), height)
+        for row, labels in enumerate(reversed(rows_of_labels)):
+            figure.add_artist(figure.legend([handles[label] for label in labels], labels, loc="lower center",
+                                            bbox_to_anchor=(0.5, row * row_height / height), frameon=False,
+                                            ncol=len(labels), handlelength=1.6, columnspacing=1.4,
+                                            borderaxespad=0.2))
+        if title:
+            figure.suptitle("\n".join(title_lines), fontsize=13)
+        figure.tight_layout(rect=(0, legend_height / height, 1, 1))  # it makes room for the title itself
+        out.parent.mkdir(parents=True, exist_ok=True)
+        figure.savefig(out.with_suffix(".png"), dpi=110)
+        plt.close(figure)  # a caller drawing several figures keeps one open at a time
 
     write_csv(out.with_suffix(".csv"), rows)
     lines = ["| env | agent | seeds | final return, mean ± std (ddof 1) | per seed | interval |", "|---|---|---|---|---|---|"]

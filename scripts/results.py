@@ -9,14 +9,14 @@ another study and are not read. For each grid with records, scripts/plot.py draw
 tables next to --out (results/{grid}.png, .md, .csv), the across-task scores normalised by ppo_gasil's runs
 (REFERENCE, below) as there. --out then holds:
 - how it was made: this command, and the commits and CPUs of the records used (the grids are to be run
-  on one commit of the code, issue 13, so more than one, a resumed run's included, is said, with what git
+  on one commit of the code, so more than one, a resumed run's included, is said, with what git
   finds changed between them in the agent scripts and wrappers.py), which runs were stopped and resumed, and
   which were started over from step 0 (STORE/started_over.json, below);
 - each grid's progress: runs done of its total, and the (task, agent) cells missing or short of seeds,
   with the seeds present;
-- the paper's Sec. 5.2 claims (issue 13), then those of its Figs. 4 and 5 (issue 14), each answered yes, no or
+- the paper's Sec. 5.2 claims, then those of its Figs. 4 and 5, each answered yes, no or
   unclear by the rule stated beside it, from the numbers present, and `pending (k of n runs)` until every run
-  the claim needs is in; then issue 15's question (does ee_adaptive match ee_first_exp and ee_interval?) the
+  the claim needs is in; then our question of adaptive nu (does ee_adaptive match ee_first_exp and ee_interval?) the
   same way, and ours of ee_imitate_only (EE's imitation reward from the first step, --explore-steps 0: does it
   match ee_first_exp, and beat ppo_gasil?), which tells EE's reward from its staged start;
 - each agent's final policy taking its mean action (the scripts' deterministic evaluation) beside its training
@@ -70,10 +70,10 @@ class Grid(NamedTuple):
 
 
 GRIDS = {
-    "fig3": Grid("Fig. 3: the five agents on the six tasks (issue 13)", plot.FIGURES["3"], FIG3_TASKS, plot.BASELINES),
-    "fig4": Grid("Fig. 4: the exploration-stage ablations (issue 14)", plot.FIGURES["4"], MAIN_TASKS, plot.BASELINES),
-    "fig5": Grid("Fig. 5: direct mixing, beta 1 to 16 (issue 14)", plot.FIGURES["5"], MAIN_TASKS, plot.BASELINES),
-    "adaptive": Grid("Adaptive nu beside the paper's schedules (issue 15)",
+    "fig3": Grid("Fig. 3: the five agents on the six tasks", plot.FIGURES["3"], FIG3_TASKS, plot.BASELINES),
+    "fig4": Grid("Fig. 4: the exploration-stage ablations", plot.FIGURES["4"], MAIN_TASKS, plot.BASELINES),
+    "fig5": Grid("Fig. 5: direct mixing, beta 1 to 16", plot.FIGURES["5"], MAIN_TASKS, plot.BASELINES),
+    "adaptive": Grid("Adaptive nu beside the paper's schedules (ours)",
                      ["ee_adaptive", "ee_first_exp", "ee_interval"], MAIN_TASKS, ["ee_first_exp", "ee_interval"]),
     "imitate": Grid("Imitation from the first step: EE's reward without its exploration stage (ours)",
                     ["ee_imitate_only", "ee_first_exp", "ppo_gasil"], FIG3_TASKS, ["ee_first_exp", "ppo_gasil"]),
@@ -323,7 +323,7 @@ def direct_claim_d(records: Records) -> tuple[str, str, list[str]]:
 
 
 def versus_answer(records: Records, agent: str, baseline: str) -> tuple[str, str, list[str]]:
-    """A question of ours (issue 15's of ee_adaptive; ee_imitate_only's), against one baseline: P(agent > baseline)
+    """A question of ours (ee_adaptive's; ee_imitate_only's), against one baseline: P(agent > baseline)
     over Hopper, Walker2d and HalfCheetah together (rliable's probability of improvement: the per-task chances
     averaged over the tasks), with its 95% stratified-bootstrap CI over 3 tasks x 5 v 5 seeds."""
     agents = [agent, baseline]
@@ -506,11 +506,11 @@ def claims(records: Records, randoms: dict[str, float], stds: dict[str, float]) 
                 for baseline in GRIDS["adaptive"].baselines]
     imitate = [(f"Against {baseline}", versus_answer(records, "ee_imitate_only", baseline))
                for baseline in GRIDS["imitate"].baselines]
-    return [*claim_section("Claims (paper Sec. 5.2, issue 13)", intro, sec_5_2), "", *imitation_time(records), "",
-            *claim_section("Claims of Figs. 4 and 5 (paper Secs. 5.3-5.4, issue 14)",
+    return [*claim_section("Claims (paper Sec. 5.2)", intro, sec_5_2), "", *imitation_time(records), "",
+            *claim_section("Claims of Figs. 4 and 5 (paper Secs. 5.3-5.4)",
                            "As above, on Hopper, Walker2d and HalfCheetah; ee_first_exp and ppo_gasil are the "
                            "Fig. 3 grid's runs, not run again.", figs_4_5), "",
-            *claim_section("Adaptive nu: does it match the paper's schedules without their constants? (issue 15)",
+            *claim_section("Adaptive nu: does it match the paper's schedules without their constants? (ours)",
                            "ee_ppo.py --schedule adaptive (ours; not in the paper) beside the Fig. 3 grid's runs of "
                            "the two schedules, on Hopper, Walker2d and HalfCheetah.", adaptive), "",
             *claim_section("Imitation from the first step: EE's reward, or its staged start? (ours)",
@@ -541,7 +541,7 @@ def provenance(records: Records) -> list[str]:
     every_commit = [commit for commit, _ in commits.most_common()]
     every_commit += sorted(set(resumed_at) - set(every_commit))
     if len(every_commit) > 1:
-        lines.append("- More than one commit: the grids are to be run on one commit of the code (issue 13). "
+        lines.append("- More than one commit: the grids are to be run on one commit of the code. "
                      + agent_changes(every_commit))
     return lines + resumed_runs(records)
 
@@ -627,7 +627,7 @@ def progress(records: Records, grid: Grid) -> list[str]:
     return lines
 
 
-LATE = 0.8  # issue 15's write-up: a seed of ee_adaptive that explores (nu > 0.5 in a bin) after 80% of its steps
+LATE = 0.8  # adaptive nu's write-up: a seed of ee_adaptive that explores (nu > 0.5 in a bin) after 80% of its steps
 
 
 def late_exploration(records: Records, randoms: dict[str, float]) -> list[str]:
@@ -673,10 +673,11 @@ def grid_section(records: Records, name: str, grid: Grid, out: Path, random_path
     for (env, agent, _), record in sorted(records.items()):
         if env in grid.tasks:
             every_run.setdefault((env, agent), []).append(plot.record_run(record))
-    title = f"{grid.title}: {done} of {total} runs (seeds 1-5, 1M steps, episodic reward)"
+    title = (f"{grid.title}: {done} of {total} runs (seeds 1-5, 1M steps, episodic reward); "
+             "mean and one std over the seeds")
     lines += [f"![{grid.title}](results/{name}.png)", ""]
-    lines += plot.write_plot(every_run, grid.agents, out.parent / "results" / name, POINTS, title, REFERENCE, random_path, grid.baselines,
-                             leave_out_unscaled=True)
+    lines += plot.write_plot(every_run, grid.agents, out.parent / "results" / name, POINTS, title, REFERENCE, random_path,
+                             grid.baselines, leave_out_unscaled=True, envs=grid.tasks)
     if name in OURS:  # does our agent match (or beat) the baselines it is for? task by task
         lines += ["", "Per task, the probability of improvement (95% CI where each has 5 seeds):", ""]
         lines += improvement_table(records, grid.tasks, [OURS[name]], grid.baselines)[1]

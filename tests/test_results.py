@@ -44,7 +44,7 @@ def make_doc(store):
 
 def claim(doc, letter, issue=13):
     """The text of one of an issue's claims (13: Sec. 5.2's; 14: Figs. 4 and 5's), from its heading to the next."""
-    section = doc.split({13: "\n## Claims (paper Sec. 5.2, issue 13)\n", 14: "\n## Claims of Figs. 4 and 5"}[issue])[1]
+    section = doc.split({13: "\n## Claims (paper Sec. 5.2)\n", 14: "\n## Claims of Figs. 4 and 5"}[issue])[1]
     return section.split(f"\n### ({letter})")[1].split("\n### ")[0].split("\n## ")[0]
 
 
@@ -77,8 +77,8 @@ def test_a_complete_fig3_grid_where_ee_clearly_wins_answers_the_claims_by_their_
             write_cell(store, env, agent, RANDOM[env][0] + ends)
     made, doc = make_doc(store)
     assert made.returncode == 0, made.stderr
-    assert "- **Fig. 3: the five agents on the six tasks (issue 13)**: 150 of 150 runs, complete." in doc
-    assert "- **Fig. 4: the exploration-stage ablations (issue 14)**: 15 of 45 runs;" in doc  # ee_first_exp's
+    assert "- **Fig. 3: the five agents on the six tasks**: 150 of 150 runs, complete." in doc
+    assert "- **Fig. 4: the exploration-stage ablations**: 15 of 45 runs;" in doc  # ee_first_exp's
     assert "Answer: **yes**." in claim(doc, "a")
     assert "| Hopper-v5 | ee_interval | 1.00 [1.00, 1.00] | 1.00 [1.00, 1.00] | 1.00 [1.00, 1.00] |" in claim(doc, "a")
     assert "Answer: **yes**." in claim(doc, "b")  # equal levels: Welch's CI +-2.8, within 20% of 52.5
@@ -92,11 +92,11 @@ def test_a_complete_fig3_grid_where_ee_clearly_wins_answers_the_claims_by_their_
     assert "| Swimmer-v5 | ee_first_exp | 0.50 [" in claim(doc, "d")
     figure = store.parent / "docs" / "results" / "fig3"
     assert figure.with_suffix(".png").read_bytes()[:4] == b"\x89PNG"
-    assert "![Fig. 3: the five agents on the six tasks (issue 13)](results/fig3.png)" in doc
+    assert "![Fig. 3: the five agents on the six tasks](results/fig3.png)" in doc
     assert figure.with_suffix(".md").read_text(encoding="utf-8") in doc  # plot.py's tables, whole
     assert "| Hopper-v5 | ee_first_exp | 5 | 1103.0 ± 1.6 | 1:1101.0, 2:1102.0, 3:1103.0, 4:1104.0, 5:1105.0 | [" in doc
     assert "| P(improvement over ppo_gasil) | ee_first_exp | 6 × 5 vs 5 |" in doc
-    adaptive = doc.split("## Adaptive nu beside the paper's schedules (issue 15)")[1]
+    adaptive = doc.split("## Adaptive nu beside the paper's schedules (ours)")[1]
     assert "| P(improvement over ee_first_exp) | ee_adaptive | 3 × 5 vs 5 | 0.00 | [0.00, 0.00] 95% CI" in adaptive
     assert "| P(improvement over ee_interval) | ee_adaptive | 3 × 5 vs 5 | 1.00 | [1.00, 1.00] 95% CI" in adaptive
     assert "| P(improvement over ee_interval) | ee_first_exp |" not in adaptive  # a baseline here, not compared
@@ -145,14 +145,14 @@ def test_a_partial_store_says_what_is_missing_and_claims_are_pending(store):
             "and ran again from the start on the next; the first run's steps are lost, and its record, if any, is the "
             "second run's: Hopper-v5 ppo seeds 1 2, the first run stopped at step 268,288 (at `abcdef0`); Humanoid-v5 "
             "ppo_rnd seed 4, the first run stopped at step 4,096 (at `1234567`)\n") in doc
-    fig3 = doc.split("- **Fig. 3: the five agents on the six tasks (issue 13)**: ")[1].split("\n- **")[0]
+    fig3 = doc.split("- **Fig. 3: the five agents on the six tasks**: ")[1].split("\n- **")[0]
     assert fig3.splitlines() == [
         "10 of 150 runs; missing or short of seeds (agent: seeds present):",
         "  - Hopper-v5: ppo_rnd: none; ppo_gasil: none; ee_interval: none; ee_first_exp: 1 2 3",
         "  - Walker2d-v5: ppo: 1 2; ppo_rnd: none; ppo_gasil: none; ee_interval: none; ee_first_exp: none",
         "  - HalfCheetah-v5: no runs", "  - Swimmer-v5: no runs", "  - Ant-v5: no runs", "  - Humanoid-v5: no runs"]
-    assert "- **Adaptive nu beside the paper's schedules (issue 15)**: 3 of 45 runs;" in doc
-    assert "- **Fig. 5: direct mixing, beta 1 to 16 (issue 14)**: 0 of 90 runs." in doc
+    assert "- **Adaptive nu beside the paper's schedules (ours)**: 3 of 45 runs;" in doc
+    assert "- **Fig. 5: direct mixing, beta 1 to 16**: 0 of 90 runs." in doc
     assert "Answer: **pending (10 of 75 runs)**." in claim(doc, "a")
     assert "| Hopper-v5 | ee_first_exp | 1.00 (no CI: <5 seeds) | no runs | no runs |" in claim(doc, "a")
     assert "Answer: **pending (0 of 15 runs)**." in claim(doc, "b")
@@ -166,7 +166,7 @@ def test_a_partial_store_says_what_is_missing_and_claims_are_pending(store):
     adaptive = doc.split("\n## Adaptive nu: does it match the paper's schedules")[1].split("\n## ")[0]
     assert "### Against ee_first_exp\n\nAnswer: **pending (3 of 30 runs)**." in adaptive
     assert "### Against ee_interval\n\nAnswer: **pending (0 of 30 runs)**." in adaptive
-    assert doc.split("## Fig. 5: direct mixing, beta 1 to 16 (issue 14)\n\n")[1].startswith("No runs yet.")
+    assert doc.split("## Fig. 5: direct mixing, beta 1 to 16\n\n")[1].startswith("No runs yet.")
     # No runs of ppo_gasil, the reference: no aggregate, and said why.
     assert "Across tasks: none; the aggregate needs two or more tasks with runs of ppo_gasil to normalise by, " \
            "and it has 0" in doc
@@ -184,7 +184,7 @@ def test_the_aggregate_is_normalised_by_ppo_gasil_so_ppo_below_random_loses_no_t
             write_cell(store, env, agent, level + ends)
     made, doc = make_doc(store)
     assert made.returncode == 0, made.stderr
-    fig3 = doc.split("## Fig. 3: the five agents on the six tasks (issue 13)")[1].split("\n## ")[0]
+    fig3 = doc.split("## Fig. 3: the five agents on the six tasks")[1].split("\n## ")[0]
     assert "/ (ppo_gasil's mean final return - random) per task" in fig3 and "1 is ppo_gasil's mean." in fig3
     tasks = 3 if kept else 2
     assert f"| IQM of normalised score | ppo_gasil | {tasks} × 5 | 1.00 |" in fig3
@@ -323,9 +323,9 @@ def test_a_complete_figs_4_5_store_where_the_paper_is_right_answers_yes_to_issue
     write_figs_4_5(store)
     made, doc = make_doc(store)
     assert made.returncode == 0, made.stderr
-    assert "- **Fig. 4: the exploration-stage ablations (issue 14)**: 45 of 45 runs, complete." in doc
-    assert "- **Fig. 5: direct mixing, beta 1 to 16 (issue 14)**: 90 of 90 runs, complete." in doc
-    assert doc.index("\n## Claims (paper Sec. 5.2, issue 13)") < doc.index("\n## Claims of Figs. 4 and 5") \
+    assert "- **Fig. 4: the exploration-stage ablations**: 45 of 45 runs, complete." in doc
+    assert "- **Fig. 5: direct mixing, beta 1 to 16**: 90 of 90 runs, complete." in doc
+    assert doc.index("\n## Claims (paper Sec. 5.2)") < doc.index("\n## Claims of Figs. 4 and 5") \
         < doc.index("\n## Fig. 3: ")
     for letter in "abcd":
         assert "Answer: **yes**." in claim(doc, letter, issue=14), claim(doc, letter, issue=14)

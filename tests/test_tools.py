@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from matplotlib.colors import to_hex
 from torch.utils.tensorboard import SummaryWriter
 
 from conftest import REPO, write_record
@@ -361,6 +362,7 @@ def test_random_policy_stores_its_return_where_plot_normalises_by_it(tmp_path):
 
 SQUARE_WAVE = [1, 1, 1, 0, 0, 0, 1, 1, 0, 0]  # the interval schedule's nu, one value a 10k steps
 SQUARE_WAVE_SWITCHES = [(40_000, "↓"), (70_000, "↑"), (90_000, "↓")]
+SQUARE_WAVE_SPANS = [(0, 30_000), (60_000, 80_000)]  # each point stands for the 10k steps up to it
 
 
 @pytest.mark.parametrize("nu, switches", [
@@ -382,24 +384,70 @@ def test_event_files_and_records_give_the_same_stage_switches_and_runs_without_n
     write_record(records, "Hopper-v5", "ppo", 1, 1.0)
     for source in (runs, records):
         loaded = plot.load_runs([source])
-        (seed, *_, switches, _), = loaded[("Hopper-v5", "ee_interval")]
-        assert (seed, switches) == (1, SQUARE_WAVE_SWITCHES)
-        assert loaded[("Hopper-v5", "ppo")][0][3] == []
+        (seed, _, _, switches, spans, _), = loaded[("Hopper-v5", "ee_interval")]
+        assert (seed, switches, spans) == (1, SQUARE_WAVE_SWITCHES, SQUARE_WAVE_SPANS)
+        assert loaded[("Hopper-v5", "ppo")][0][3:5] == ([], [])
 
 
-def test_switch_marks_are_dashed_lines_where_seeds_agree_and_ticks_per_seed_where_they_differ():
+@pytest.mark.parametrize("steps, nu, spans", [
+    (10_000 * np.arange(1, 11), SQUARE_WAVE, SQUARE_WAVE_SPANS),
+    (10_000 * np.arange(1, 11), [1, 1, 0.5, 0, 0, 0.25, 1, 1, 1, 1], [(0, 30_000), (60_000, 100_000)]),
+    (np.array([2048, 4096, 6144, 8192]), [1, 1, 0, 0], [(0, 4096)]),  # event files: a point a rollout
+    (10_000 * np.arange(1, 4), [0, 0, 0], []),
+])
+def test_exploration_stages_span_the_steps_each_exploring_point_stands_for(steps, nu, spans):
+    assert plot.exploring_spans(steps, np.array(nu, dtype=float)) == spans
+
+
+def test_stages_are_shaded_where_seeds_agree_and_switches_ticked_per_seed_where_they_differ():
     _, (agree, differ, alone) = plot.plt.subplots(1, 3)
-    assert plot.mark_switches(agree, {1: SQUARE_WAVE_SWITCHES, 2: SQUARE_WAVE_SWITCHES}, "C3") == \
+    assert plot.mark_switches(agree, {1: SQUARE_WAVE_SWITCHES, 2: SQUARE_WAVE_SWITCHES}, "C3", "ticks") == \
         "all 2 seeds: ↓40k ↑70k ↓90k"
-    assert [(line.get_xdata()[0], line.get_linestyle(), line.get_color()) for line in agree.lines] == [
-        (40_000, "--", "C3"), (70_000, "--", "C3"), (90_000, "--", "C3")]
+    assert len(agree.lines) == 0  # shade_stages draws them
+    plot.shade_stages(agree, [("ee_interval", "C3", SQUARE_WAVE_SPANS), ("ee_first_exp", "C1", [(0, 30_000)]),
+                              ("ee_no_exp", "C2", [(0, 30_000)]), ("ppo", "C0", [])])
+    shaded = [(patch.get_x(), patch.get_x() + patch.get_width(), to_hex(patch.get_facecolor()), patch.get_label())
+              for patch in agree.patches]
+    assert shaded == [(0, 30_000, to_hex("C3"), "exploration stage: ee_interval"), (60_000, 80_000, to_hex("C3"), None),
+                      (0, 30_000, to_hex(plot.SHARED_STAGE), "exploration stage: ee_first_exp, ee_no_exp")]
     adaptive = {1: [(34_000, "↓")], 2: [(1_254_000, "↓"), (2_000_000, "↑")], 3: []}
-    assert plot.mark_switches(differ, adaptive, "C4") == "seed 1: ↓30k; seed 2: ↓1.25M ↑2M; seed 3: none"
+    assert plot.mark_switches(differ, adaptive, "C4", "ticks") == "seed 1: ↓30k; seed 2: ↓1.25M ↑2M; seed 3: none"
     assert [list(line.get_xdata()) for line in differ.lines] == [[34_000], [1_254_000, 2_000_000], []]
     assert all(line.get_marker() == "|" and line.get_color() == "C4" for line in differ.lines)
-    assert plot.mark_switches(alone, {7: SQUARE_WAVE_SWITCHES}, "C5") == "seed 7: ↓40k ↑70k ↓90k"
-    assert len(alone.lines) == 3
+    assert differ.get_legend_handles_labels()[1] == ["ticks"]  # one legend entry for them all
+    assert plot.mark_switches(alone, {7: SQUARE_WAVE_SWITCHES}, "C5", "ticks") == "seed 7: ↓40k ↑70k ↓90k"
     plot.plt.close("all")
+
+
+def test_a_figure_of_six_tasks_is_two_rows_of_three_in_the_given_order(tmp_path):
+    records = tmp_path / "results"
+    tasks = ["Hopper-v5", "Walker2d-v5", "HalfCheetah-v5", "Swimmer-v5", "Ant-v5", "Humanoid-v5"]
+    for env in tasks:
+        for seed in (1, 2):
+            write_record(records, env, "ppo", seed, 100.0)
+            write_record(records, env, "ee_first_exp", seed, 200.0, nu=[1, 1, 1, 0, 0, 0, 0, 0, 0, 0])
+    randoms = tmp_path / "random.json"
+    randoms.write_text(json.dumps({env: {"return": 0.0, "std": 1.0} for env in tasks}))
+    drawn, real_subplots = [], plot.plt.subplots
+
+    def subplots(*args, **kwargs):  # the real one, keeping its axes to look at
+        figure, axes = real_subplots(*args, **kwargs)
+        drawn.append(axes)
+        return figure, axes
+
+    plot.plt.subplots = subplots
+    try:
+        lines = plot.write_plot(plot.load_runs([records]), ["ppo", "ee_first_exp"], tmp_path / "fig", 10, "", "ppo",
+                                randoms, [], leave_out_unscaled=True, envs=tasks)
+    finally:
+        plot.plt.subplots = real_subplots
+    (axes,) = drawn
+    assert axes.shape == (2, 3)
+    assert [ax.get_title() for ax in axes.flat] == tasks
+    assert [line.split(" | ")[0].lstrip("| ") for line in lines[2:2 + 12:2]] == tasks  # the table in that order
+    spans = [(patch.get_x(), patch.get_x() + patch.get_width()) for patch in axes[0, 0].patches]
+    assert spans == [(0, 30_000)] and axes[0, 0].patches[0].get_label() == "exploration stage: ee_first_exp"
+    assert (tmp_path / "fig.png").read_bytes()[:4] == b"\x89PNG"
 
 
 def test_plot_lists_the_ee_agents_stage_switches_below_the_per_task_table(tmp_path):
