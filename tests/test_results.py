@@ -336,7 +336,7 @@ def test_a_complete_figs_4_5_store_where_the_paper_is_right_answers_yes_to_issue
     assert "- Hopper-v5: mean final return direct_b1 123.0; direct_b2 113.0; direct_b4 103.0; direct_b8 83.0; " \
            "direct_b16 93.0; pairs of betas with the larger beta's mean above: 1 of 10" in claim(doc, "c", issue=14)
     assert "| Hopper-v5 | ee_first_exp | " + " | ".join(["1.00 [1.00, 1.00]"] * 5) + " |" in claim(doc, "d", issue=14)
-    assert "Answer: **pending (30 of 75 runs)**." in claim(doc, "a")  # issue 13's: only ee_first_exp, ppo_gasil in
+    assert "Answer: **pending (30 of 75 runs)**." in claim(doc, "a")  # Sec. 5.2 claim (a): only ee_first_exp, ppo_gasil in
 
 
 @pytest.mark.parametrize("changes, answers", [
