@@ -7,10 +7,11 @@ machine's rate on the campaign's workload against an older commit's.
     python scripts/bench.py --campaign --baseline a7f3e9a    # the campaign's workload, this tree against a7f3e9a
 
 --campaign runs what the campaign runs: two processes at once (one per core), each `ee_ppo.py --schedule
-first_exp --num-seeds 5` or `ppo_gasil.py --num-seeds 5`, on Hopper-v5, Walker2d-v5 and HalfCheetah-v5. Each
+first_exp --num-seeds 5` or `ppo_gasil.py --num-seeds 5`, on Hopper-v5, Walker2d-v5 and HalfCheetah-v5, and a
+1-seed `ee_ppo.py --schedule first_exp` process alone (what a user's single run costs). Each
 (task, workload) is measured --rounds times for the baseline commit (checked out into a temporary git worktree)
 and for this tree, alternately and in ABBA order, so that a machine whose speed drifts weighs on both alike.
-The machine's rate is the sum over the two processes of seeds x SPS; the table gives each round's pair of
+The machine's rate is the sum over the processes of seeds x SPS; the table gives each round's pair of
 rates, their ratio, and the raw env rates (Gymnasium's single env, envpool's 5 envs) measured in the same run.
 
 Each script runs as a user would run it (its default hyper-parameters, one torch thread), one process
@@ -91,7 +92,9 @@ def run_agent(script: str, env_id: str, steps: int, num_seeds: int, runs_dir: st
 
 
 CAMPAIGN_TASKS = ["Hopper-v5", "Walker2d-v5", "HalfCheetah-v5"]
-CAMPAIGN_WORKLOADS = [("ee_ppo.py", ["--schedule", "first_exp"]), ("ppo_gasil.py", [])]
+# (script, flags, processes at once, seeds a process): the campaign's two workloads, and a lone 1-seed process
+CAMPAIGN_WORKLOADS = [("ee_ppo.py", ["--schedule", "first_exp"], 2, 5), ("ppo_gasil.py", [], 2, 5),
+                      ("ee_ppo.py", ["--schedule", "first_exp"], 1, 1)]
 
 
 @contextlib.contextmanager
@@ -109,14 +112,16 @@ def checkout(commit: str):
             subprocess.run(["git", "-C", str(REPO), "worktree", "remove", "--force", str(tree)], capture_output=True)
 
 
-def machine_rate(code: Path, script: str, extra: list[str], env_id: str, steps: int, runs_dir: str) -> int:
-    """Seed-steps per second of the machine running two 5-seed processes of the script at once."""
-    processes = [start_agent(code, script, env_id, steps, 5, tempfile.mkdtemp(dir=runs_dir), extra) for _ in range(2)]
-    return sum(5 * finish_agent(process, script)[0] for process in processes)
+def machine_rate(code: Path, script: str, extra: list[str], env_id: str, steps: int, runs_dir: str,
+                 processes: int, num_seeds: int) -> int:
+    """Seed-steps per second of the machine running `processes` processes of the script at once."""
+    started = [start_agent(code, script, env_id, steps, num_seeds, tempfile.mkdtemp(dir=runs_dir), extra)
+               for _ in range(processes)]
+    return sum(num_seeds * finish_agent(process, script)[0] for process in started)
 
 
 def campaign(baseline: str, steps: int, rounds: int, tasks: list[str]) -> None:
-    print(f"{steps} steps per seed, two 5-seed processes at once, {os.cpu_count()} CPUs; baseline {baseline}, "
+    print(f"{steps} steps per seed, {os.cpu_count()} CPUs; baseline {baseline}, "
           f"this tree {subprocess.run(['git', '-C', str(REPO), 'rev-parse', '--short', 'HEAD'], capture_output=True, text=True).stdout.strip()}"
           f"{' (uncommitted changes)' if subprocess.run(['git', '-C', str(REPO), 'status', '--porcelain', '--untracked-files=no'], capture_output=True, text=True).stdout else ''}")
     print("| task | workload | raw env (Gymnasium, 1 env) | raw env (envpool, 5 envs) | baseline, per round | this tree, "
@@ -125,12 +130,13 @@ def campaign(baseline: str, steps: int, rounds: int, tasks: list[str]) -> None:
     with checkout(baseline) as old, tempfile.TemporaryDirectory() as runs_dir:
         for env_id in tasks:
             raw, raw_envpool = raw_step_rate(env_id, steps), envpool_step_rate(env_id, steps)
-            for script, extra in CAMPAIGN_WORKLOADS:
+            for script, extra, processes, num_seeds in CAMPAIGN_WORKLOADS:
                 rates = {old: [], REPO: []}
                 for round_index in range(rounds):
                     for code in ((old, REPO) if round_index % 2 == 0 else (REPO, old)):
-                        rates[code].append(machine_rate(code, script, extra, env_id, steps, runs_dir))
-                workload = " ".join([script, *extra, "--num-seeds 5"])
+                        rates[code].append(machine_rate(code, script, extra, env_id, steps, runs_dir, processes,
+                                                        num_seeds))
+                workload = f"{' '.join([script, *extra])} --num-seeds {num_seeds}, {processes} at once"
                 print(f"| {env_id} | `{workload}` | {raw:.0f} | {raw_envpool:.0f} | {', '.join(map(str, rates[old]))} | "
                       f"{', '.join(map(str, rates[REPO]))} | {sum(rates[REPO]) / sum(rates[old]):.2f} |", flush=True)
 
