@@ -84,7 +84,7 @@ class Args:
     """record videos of each seed's first env (CleanRL's schedule: episodes 0, 1, 8, 27, ..., 1000, then every
     1000th) into its run directory's videos/ (needs moviepy and offscreen OpenGL, e.g. MUJOCO_GL=egl)"""
     env_backend: Literal["auto", "envpool", "gymnasium"] = "auto"
-    """what steps the envs: envpool (the same MuJoCo tasks stepped in C++, about half the CPU per step) or
+    """what steps the envs: envpool (the same MuJoCo tasks stepped in C++, less Python per step) or
     Gymnasium's SyncVectorEnv; auto takes envpool where it is installed and has the task, and Gymnasium
     with --capture-video (envpool does not render). Evaluation always runs on Gymnasium's own task."""
     eval_episodes: int = 10

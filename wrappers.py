@@ -44,8 +44,8 @@ class EpisodicReward(gym.Wrapper):
 
 class EnvpoolVectorEnv:
     """The same tasks as ``SyncVectorEnv`` (SAME_STEP autoreset) over ``RecordEpisodeStatistics`` and
-    ``EpisodicReward``, stepped in C++ by envpool: what the agent scripts read of such a vector env, at
-    about half its CPU cost per step (docs/speed.md).
+    ``EpisodicReward``, stepped in C++ by envpool: what the agent scripts read of such a vector env, with
+    MuJoCo's physics and none of Gymnasium's Python around it per step (docs/speed.md).
 
     envpool's MuJoCo v5 tasks are Gymnasium's (the same model files, observations, rewards, termination
     and 1,000-step limit; ``tests/test_envpool.py`` checks them against Gymnasium step by step). Three
