@@ -24,10 +24,15 @@
 # when stopped (its summary then counts the runs stopped, which resume, and those not started).
 # The SLURM array's task i runs line i of its own frozen copy of the commands (OUT/commands.STAMP.tsv,
 # beside OUT/sweep.STAMP.sbatch) through `sweep.sh --out OUT --commands FILE --task i`, the same code
-# path the local back end takes. The array asks SLURM for --requeue and for SIGUSR1 five minutes before
-# a task's time limit (--signal=B:USR1@300), which the run answers with a checkpoint; a requeued task
-# then resumes it. --workers N becomes the array's %N throttle; the time limit is 24:00:00 unless
-# --slurm-opts gives --time.
+# path the local back end takes, in a frozen copy of the code (OUT/code.STAMP: a clone of the commit,
+# with the tree's uncommitted changes to tracked files), so a task that starts hours later runs what was
+# submitted and its record names that commit. The job file names the python it was made with, as an
+# absolute path checked to import torch and gymnasium (set PYTHON=/path/to/venv/bin/python to choose).
+# The array asks SLURM for --requeue and for SIGUSR1 a tenth of the time limit before it (at least 20 s,
+# at most 300 s; SLURM may send it up to 60 s earlier still): the run answers with a checkpoint, and the
+# task requeues itself (`scontrol requeue`), to resume from it. A task exits 0 when its run is done, 1
+# when it failed, 75 when it was stopped with its checkpoint kept. --workers N becomes the array's %N
+# throttle; the time limit is 24:00:00 unless --slurm-opts gives --time.
 set -uo pipefail
 
 # Agent name -> script and flags: the paper's five agents (Fig. 3), the exploration ablations (Fig. 4),
@@ -53,8 +58,9 @@ declare -A AGENT=(
 )
 
 REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-SLURM_TIME_DEFAULT="24:00:00"  # a task's limit unless --slurm-opts gives --time; a run cut by it resumes on requeue
+SLURM_TIME_DEFAULT="24:00:00"  # a task's limit unless --slurm-opts gives --time
 PYTHON="${PYTHON:-python}"
+STOPPED=75  # a task's exit status when its run was stopped with its checkpoint kept (sysexits' EX_TEMPFAIL)
 die() { echo "sweep.sh: error: $*" >&2; exit 2; }
 
 agents="" envs="" plan="" seeds="" workers=1 workers_given=0 per_process=1 out="" results="" task_commands="" dry_run=0 slurm=0 submit=0 slurm_opts="" task=""
@@ -101,9 +107,11 @@ seed_done() {  # marker path (OUT/logs/agent__env__SEED.done)
 # One run: skip it if all its seeds are done; continue it with --resume if it left a checkpoint (a
 # kill, the end of a session, a SLURM time limit or preemption), else set aside its partial events and
 # start it. SIGTERM or SIGUSR1 to the sweep goes on to the run, which then writes its checkpoint and
-# stops. Mark it done (each of its seeds), stopped or failed.
+# stops; stop_signal says which came. Mark it done (each of its seeds; returns 0), stopped (returns
+# $STOPPED) or failed (returns 1). A run that exits 0 is done even if a signal came as it finished.
 run_one() {
-    local key="$1" cmd="$2" marker pending=0 checkpoint child status stopped=0
+    local key="$1" cmd="$2" marker pending=0 checkpoint child status
+    stop_signal=""
     for marker in $(seed_markers "$key"); do seed_done "$marker" || pending=1; done
     if ((!pending)); then echo "skip  $key (done)"; return 0; fi
     mkdir -p "$out/logs" "$out/incomplete"
@@ -117,20 +125,22 @@ run_one() {
     fi
     rm -f "$out/logs/$key.failed" "$out/logs/$key.stopped"
     echo "=== $(date -u '+%F %T') $cmd" >> "$out/logs/$key.log"
+    trap 'stop_signal=TERM; kill -TERM "$child" 2> /dev/null' TERM
+    trap 'stop_signal=USR1; kill -TERM "$child" 2> /dev/null' USR1
     (cd "$REPO" && OMP_NUM_THREADS=1 eval "exec $PYTHON $cmd") >> "$out/logs/$key.log" 2>&1 &
     child=$!
-    trap 'stopped=1; kill -TERM "$child" 2> /dev/null' TERM USR1
-    wait "$child"; status=$?
-    while kill -0 "$child" 2> /dev/null; do wait "$child"; status=$?; done  # a signal ended the wait, not the run
-    trap - TERM USR1
+    while kill -0 "$child" 2> /dev/null; do wait "$child"; done  # a signal ends a wait, not the run
+    wait "$child"; status=$?  # the run's own status (bash keeps it), not that of a wait a signal ended
+    trap : TERM USR1  # the run has ended: a signal now must not cut its markers and records short
     if ((status == 0)); then
         for marker in $(seed_markers "$key"); do touch "$marker"; done; echo "done  $key"
         if [[ -n "$results" ]]; then
             (cd "$REPO" && eval "$PYTHON scripts/records.py $(printf %q "$out/runs/$key") --out $(printf %q "$results")") \
                 >> "$out/logs/$key.log" 2>&1 || echo "FAIL  $key: no record made (see $out/logs/$key.log)"
         fi
-    elif ((stopped)); then
-        touch "$out/logs/$key.stopped"; echo "stop  $key (its checkpoint is kept: a restarted sweep resumes it)"; return 1
+    elif [[ -n "$stop_signal" ]]; then
+        touch "$out/logs/$key.stopped"; echo "stop  $key (its checkpoint is kept: a restarted sweep resumes it)"
+        return $STOPPED
     else
         touch "$out/logs/$key.failed"; echo "FAIL  $key (see $out/logs/$key.log)"; return 1
     fi
@@ -141,8 +151,17 @@ if [[ -n "$task" ]]; then  # one task of a SLURM array (or run by hand): line $t
     [[ -f "$commands" ]] || die "no $commands: run the sweep with --slurm first"
     line="$(sed -n "${task}p" "$commands")"
     [[ -n "$line" ]] || die "--task $task: $commands has $(wc -l < "$commands") lines"
-    run_one "${line%%$'\t'*}" "${line#*$'\t'}"
-    exit $?
+    array_task="${SLURM_ARRAY_JOB_ID:+${SLURM_ARRAY_JOB_ID}_${SLURM_ARRAY_TASK_ID}}"  # as squeue names it
+    echo "=== $(date -u '+%F %T') task $task${array_task:+ ($array_task, restart ${SLURM_RESTART_COUNT:-0})} on" \
+        "$(hostname -s), code $(git -C "$REPO" describe --always --dirty 2> /dev/null || echo unknown)"
+    run_one "${line%%$'\t'*}" "${line#*$'\t'}"; status=$?
+    # SIGUSR1 is the job file's notice that the time limit is near. SLURM requeues a task on preemption, a
+    # node failure or `scontrol requeue`, never for its time limit: the task puts itself back in the queue.
+    if ((status == STOPPED)) && [[ "$stop_signal" == USR1 && -n "$array_task" ]]; then
+        echo "requeue $array_task: its time limit is near; it resumes from the checkpoint when it runs again"
+        scontrol requeue "$array_task" || echo "FAIL  requeue $array_task: submit the sweep again to resume it"
+    fi
+    exit $status
 fi
 
 # The (env, agent) pairs, in the order they run: the plan's lines, or envs x agents.
@@ -197,31 +216,77 @@ total=$(wc -l < "$commands")
 
 if ((dry_run)); then cut -f2 "$commands"; exit 0; fi
 
+# Seconds in a SLURM time limit (M, M:S, H:M:S, D-H, D-H:M or D-H:M:S); fails if it is none of these.
+limit_seconds() {
+    local n='([0-9]+)' days=0 hours=0 minutes=0 seconds=0
+    if [[ "$1" =~ ^$n-$n(:$n)?(:$n)?$ ]]; then
+        days=${BASH_REMATCH[1]} hours=${BASH_REMATCH[2]} minutes=${BASH_REMATCH[4]:-0} seconds=${BASH_REMATCH[6]:-0}
+    elif [[ "$1" =~ ^$n:$n:$n$ ]]; then hours=${BASH_REMATCH[1]} minutes=${BASH_REMATCH[2]} seconds=${BASH_REMATCH[3]}
+    elif [[ "$1" =~ ^$n(:$n)?$ ]]; then minutes=${BASH_REMATCH[1]} seconds=${BASH_REMATCH[3]:-0}
+    else return 1; fi
+    echo $(( ((10#$days * 24 + 10#$hours) * 60 + 10#$minutes) * 60 + 10#$seconds ))
+}
+
 if ((slurm)); then
-    # A submission reads its own frozen copy of the commands: a later call cannot change a queued array.
-    stamp="$(date +%Y%m%d-%H%M%S)-$$"
-    frozen="$out/commands.$stamp.tsv" job="$out/sweep.$stamp.sbatch"
-    cp "$commands" "$frozen"
+    if ((total == 0)); then
+        echo "sweep: nothing to run: every seed is done (a marker in $out/logs${results:+ or a record in $results}); no job written"
+        exit 0
+    fi
     # --slurm-opts: each option with its value ("--partition cpu" or "--time=01:00:00") on one #SBATCH line.
-    sbatch_lines=() time_given=0
+    sbatch_lines=() time_limit=""
     for word in $slurm_opts; do
         if [[ "$word" == -* || ${#sbatch_lines[@]} -eq 0 ]]; then sbatch_lines+=("$word"); else sbatch_lines[-1]+=" $word"; fi
-        [[ "$word" == --time* || "$word" == -t* ]] && time_given=1
     done
-    ((time_given)) || sbatch_lines+=("--time=$SLURM_TIME_DEFAULT")
+    time_option='^(--time[= ]|-t ?)(.+)$'
+    for line in "${sbatch_lines[@]}"; do [[ "$line" =~ $time_option ]] && time_limit="${BASH_REMATCH[2]}"; done
+    [[ -n "$time_limit" ]] || { time_limit="$SLURM_TIME_DEFAULT"; sbatch_lines+=("--time=$time_limit"); }
+    # SIGUSR1 comes a tenth of the limit before it: at least 20 s (the run's last iteration and checkpoint,
+    # and the requeue), at most 300 s. SLURM checks its timers every 30 s and may send it up to 60 s earlier.
+    if [[ "${time_limit^^}" =~ ^(UNLIMITED|INFINITE)$ ]]; then lead=300  # no limit: the signal never comes
+    else
+        limit="$(limit_seconds "$time_limit")" ||
+            die "--slurm-opts: '$time_limit' is not a SLURM time limit (M, M:S, H:M:S, D-H, D-H:M or D-H:M:S)"
+        lead=$((limit / 10 < 20 ? 20 : limit / 10 > 300 ? 300 : limit / 10))
+    fi
+
+    # The job names the python by its absolute path, checked here: a compute node's own `python`, or a
+    # job under --export=NONE (which drops an activated venv), would otherwise run another interpreter.
+    python="$(command -v "$PYTHON")" || die "PYTHON='$PYTHON' is not a command: set PYTHON=/path/to/venv/bin/python"
+    python="$(cd "$(dirname "$python")" && pwd)/${python##*/}"  # absolute, not resolved: a venv's python is a link
+    imports="$("$python" -c 'import torch, gymnasium' 2>&1)" ||
+        die "PYTHON=$python cannot import torch and gymnasium ($(tail -n 1 <<< "$imports")): set PYTHON=/path/to/venv/bin/python"
+
+    # A submission reads its own copies of the commands and of the code: a later call, or an edit of the
+    # tree while the array waits in the queue, cannot change what its tasks run. The code is a clone of
+    # this commit with the tree's uncommitted changes to tracked files, so the runs' records name the
+    # commit (and, if so, that it had changes) as a local run's would; untracked files stay out.
+    stamp="$(date +%Y%m%d-%H%M%S)-$$"
+    frozen="$out/commands.$stamp.tsv" job="$out/sweep.$stamp.sbatch" code="$out/code.$stamp"
+    commit="$(git -C "$REPO" rev-parse --verify --quiet HEAD)" ||
+        die "--slurm: $REPO is not a git checkout, and the tasks run a copy of its commit"
+    git clone --quiet --shared --no-checkout "$REPO" "$code" && git -C "$code" checkout --quiet --detach "$commit" ||
+        die "--slurm: could not copy commit $commit to $code"
+    if ! git -C "$REPO" diff --quiet HEAD; then
+        git -C "$REPO" diff --binary HEAD | git -C "$code" apply || die "--slurm: could not copy the uncommitted changes to $code"
+        echo "note: the tasks run the uncommitted changes to $(git -C "$REPO" diff --name-only HEAD | paste -sd ' ') too (their records say dirty)"
+    fi
+    cp "$commands" "$frozen"
     cat > "$job" <<EOF
 #!/usr/bin/env bash
 #SBATCH --job-name=ee-rl-sweep
 #SBATCH --array=1-$total$( ((workers_given)) && printf '%%%s' "$workers")
 #SBATCH --cpus-per-task=1
 #SBATCH --output=$out/logs/slurm-%A_%a.out
-#SBATCH --signal=B:USR1@300
+#SBATCH --open-mode=append
+#SBATCH --signal=B:USR1@$lead
 #SBATCH --requeue
 $(printf '#SBATCH %s\n' "${sbatch_lines[@]}")
-PYTHON=$(printf %q "$PYTHON") exec bash $(printf %q "$REPO/scripts/sweep.sh") --out $(printf %q "$out")$( [[ -n "$results" ]] && printf ' --results %q' "$results") --commands $(printf %q "$frozen") --task "\$SLURM_ARRAY_TASK_ID"
+# Each task runs the code submitted (commit $commit, copied to code.$stamp) with the python checked then.
+# SIGUSR1 $lead s before the time limit: the run writes its checkpoint and the task requeues itself.
+PYTHON=$(printf %q "$python") exec bash $(printf %q "$code/scripts/sweep.sh") --out $(printf %q "$out")$( [[ -n "$results" ]] && printf ' --results %q' "$results") --commands $(printf %q "$frozen") --task "\$SLURM_ARRAY_TASK_ID"
 EOF
     mkdir -p "$out/logs"
-    echo "wrote $job: $total tasks"
+    echo "wrote $job: $total tasks, commit ${commit:0:7}, python $python"
     if ((submit)); then
         command -v sbatch > /dev/null || die "--submit: no sbatch here; submit $job from a SLURM login node"
         sbatch "$job"

@@ -239,7 +239,7 @@ def test_sigterm_to_a_slurm_task_checkpoints_and_its_requeue_resumes(tmp_path):
     wait_for_checkpoint(out, 1024)
     task.send_signal(signal.SIGUSR1)  # what --signal=B:USR1@300 sends to the batch shell before the time limit
     output, _ = task.communicate(timeout=120)
-    assert task.returncode == 1 and "stop  ppo__Hopper-v5__1 (its checkpoint is kept" in output
+    assert task.returncode == 75 and "stop  ppo__Hopper-v5__1 (its checkpoint is kept" in output  # stopped, not failed
     log = (out / "logs" / "ppo__Hopper-v5__1.log").read_text()
     assert "error: stopped by SIGTERM at step" in log  # passed on to the run, which wrote its checkpoint
     stopped_at = int(log.split("stopped by SIGTERM at step ")[1].split(",")[0])

@@ -20,8 +20,10 @@ import plot  # noqa: E402
 
 SWEEP = str(REPO / "scripts" / "sweep.sh")
 
-# Stands in for python: records each run's arguments, fails for the env "Broken-v0", writes nothing else.
+# Stands in for python: passes the check --slurm makes of the interpreter, records each run's arguments, fails for
+# the env "Broken-v0", writes nothing else.
 FAKE_PYTHON = """#!/usr/bin/env bash
+[[ "$1" == -c ]] && exit 0
 echo "$*" >> "$FAKE_CALLS"
 [[ " $* " != *" Broken-v0 "* ]]
 """
@@ -108,7 +110,7 @@ def test_slurm_array_maps_task_ids_to_runs_one_to_one(tmp_path, fake_python):
     (job_path,) = out.glob("sweep.*.sbatch")
     job = job_path.read_text().splitlines()
     for line in ("#SBATCH --array=1-6%3", "#SBATCH --partition cpu", "#SBATCH --time=01:00:00", "#SBATCH --mem=4G",
-                 "#SBATCH --requeue", "#SBATCH --signal=B:USR1@300"):
+                 "#SBATCH --requeue", "#SBATCH --signal=B:USR1@300", "#SBATCH --open-mode=append"):
         assert line in job
     assert not any(line.startswith("#SBATCH --time=24") for line in job)  # the default only without --time
     # A later call with other seeds rewrites commands.tsv, not the file this array reads.
@@ -119,6 +121,83 @@ def test_slurm_array_maps_task_ids_to_runs_one_to_one(tmp_path, fake_python):
                               capture_output=True, text=True, timeout=60)
         assert task.returncode == 0, task.stderr
     assert calls.read_text().splitlines() == expected  # task i ran the i-th command, each once
+
+
+def test_slurm_tasks_run_the_code_and_python_of_their_submission(tmp_path, fake_python):
+    env, calls = fake_python
+    Path(env["PYTHON"]).write_text(FAKE_PYTHON.replace('echo "$*"', 'echo "$PWD $*"'))  # where each run ran
+    out = tmp_path / "sweep"
+    made = subprocess.run(["bash", SWEEP, "--agents", "ppo", "--envs", "Hopper-v5", "--seeds", "1", "--out", str(out),
+                           "--slurm"], cwd=tmp_path, env={**env, "PYTHON": "./fake_python"}, capture_output=True,
+                          text=True, timeout=120)
+    assert made.returncode == 0, made.stderr
+    (job,) = out.glob("sweep.*.sbatch")
+    (code,) = out.glob("code.*")
+    assert f"PYTHON={tmp_path}/fake_python exec bash {code}/scripts/sweep.sh " in job.read_text()  # absolute
+    git = ["git", "-C", str(code)]
+    assert subprocess.run([*git, "rev-parse", "HEAD"], capture_output=True, text=True).stdout == subprocess.run(
+        ["git", "-C", str(REPO), "rev-parse", "HEAD"], capture_output=True, text=True).stdout
+    # The copy holds the tree's uncommitted changes too (a dirty tree's runs say so in their records).
+    assert subprocess.run([*git, "diff", "HEAD"], capture_output=True, text=True).stdout == subprocess.run(
+        ["git", "-C", str(REPO), "diff", "HEAD"], capture_output=True, text=True).stdout
+    task = subprocess.run(["bash", str(job)], env={**os.environ, "SLURM_ARRAY_TASK_ID": "1", "FAKE_CALLS": str(calls)},
+                          capture_output=True, text=True, timeout=60)  # no PYTHON of its own, as under --export=NONE
+    assert task.returncode == 0, task.stdout + task.stderr
+    assert calls.read_text().startswith(f"{code} ppo.py --env Hopper-v5 --seed 1 ")
+
+
+def test_slurm_refuses_a_python_without_torch_and_gymnasium(tmp_path):
+    bare = tmp_path / "bare_python"  # a real python without its packages, as a compute node's own python often is
+    bare.write_text(f"#!/bin/sh\nexec {sys.executable} -S \"$@\"\n")
+    bare.chmod(0o755)
+    out = tmp_path / "sweep"
+    result = sweep("--agents", "ppo", "--envs", "Hopper-v5", "--seeds", "1", "--out", str(out), "--slurm",
+                   env={**os.environ, "PYTHON": str(bare)})
+    assert result.returncode == 2 and len(result.stderr.splitlines()) == 1 and not list(out.glob("sweep.*"))
+    assert (f"PYTHON={bare} cannot import torch and gymnasium (ModuleNotFoundError: No module named 'torch')"
+            in result.stderr)
+
+
+def test_slurm_signal_lead_fits_the_time_limit(tmp_path, fake_python):
+    env, _ = fake_python
+    for opts, lead in (("--time=00:02:00", 20), ("-t 30", 180), ("--time 2-00:00:00", 300), ("--mem=4G", 300)):
+        out = tmp_path / opts.replace(" ", "_")
+        assert sweep("--agents", "ppo", "--envs", "Hopper-v5", "--seeds", "1", "--out", str(out), "--slurm",
+                     "--slurm-opts", opts, env=env).returncode == 0
+        assert f"#SBATCH --signal=B:USR1@{lead}" in next(out.glob("sweep.*.sbatch")).read_text().splitlines(), opts
+    bad = sweep("--agents", "ppo", "--envs", "Hopper-v5", "--seeds", "1", "--out", str(tmp_path / "bad"), "--slurm",
+                "--slurm-opts", "--time=1:2:3:4", env=env)
+    assert bad.returncode == 2 and bad.stderr == ("sweep.sh: error: --slurm-opts: '1:2:3:4' is not a SLURM time limit "
+                                                  "(M, M:S, H:M:S, D-H, D-H:M or D-H:M:S)\n")
+
+
+# A run that a stop signal reaches in its last iteration: it exits 0, as the scripts do. Its record takes a while.
+FINISHING_PYTHON = """#!/usr/bin/env bash
+[[ "$1" == -c ]] && exit 0
+if [[ "$1" == scripts/records.py ]]; then touch "$FAKE_CALLS.records"; sleep 3; echo records >> "$FAKE_CALLS"; exit 0; fi
+trap 'echo run >> "$FAKE_CALLS"; exit 0' TERM
+touch "$FAKE_CALLS.run"
+sleep 60 & wait
+"""
+
+
+def test_a_signal_as_the_run_finishes_or_after_costs_the_task_nothing(tmp_path, fake_python):
+    env, calls = fake_python
+    Path(env["PYTHON"]).write_text(FINISHING_PYTHON)
+    out = tmp_path / "sweep"
+    assert sweep("--agents", "ppo", "--envs", "Hopper-v5", "--seeds", "1", "--out", str(out), "--results",
+                 str(tmp_path / "results"), "--slurm", env=env).returncode == 0
+    task = subprocess.Popen(["bash", str(next(out.glob("sweep.*.sbatch")))], stdout=subprocess.PIPE, text=True,
+                            env={**env, "SLURM_ARRAY_TASK_ID": "1", "SLURM_ARRAY_JOB_ID": "7"})
+    for stage in ("run", "records"):  # the time limit's notice during the run's last iteration, then during its record
+        deadline = time.monotonic() + 60
+        while not Path(f"{calls}.{stage}").exists() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        task.send_signal(signal.SIGUSR1)
+    stdout, _ = task.communicate(timeout=60)
+    assert task.returncode == 0 and "done  ppo__Hopper-v5__1" in stdout and "requeue" not in stdout, stdout
+    assert calls.read_text().splitlines() == ["run", "records"]  # the record was made, not cut short
+    assert (out / "logs" / "ppo__Hopper-v5__1.done").exists() and not (out / "logs" / "ppo__Hopper-v5__1.stopped").exists()
 
 
 @pytest.mark.parametrize("args, message", [
@@ -511,7 +590,12 @@ def test_a_seed_with_a_committed_record_is_done_and_a_finished_run_makes_its_rec
                                                               "ppo.py --env Hopper-v5 --seed 3"]
     assert sorted(line for line in lines if "records.py" in line) == sorted(
         f"scripts/records.py {out}/runs/ppo__Hopper-v5__{seed} --out {results}" for seed in (1, 3))
-    job = sweep(*args, "--slurm", env=env)
+    # Every seed done: nothing to submit, said in one line, and no job file (an array 1-0 is an sbatch error).
+    finished = sweep(*args, "--slurm", "--submit", env=env)
+    assert finished.returncode == 0 and not list(out.glob("sweep.*.sbatch")), finished.stderr
+    assert finished.stdout.splitlines()[-1] == (f"sweep: nothing to run: every seed is done (a marker in {out}/logs or a "
+                                                f"record in {results}); no job written")
+    job = sweep(*args[:5], "1 2 3 4", *args[6:], "--slurm", env=env)
     assert job.returncode == 0 and f"--results {results}" in next(out.glob("sweep.*.sbatch")).read_text()
 
 
