@@ -28,7 +28,7 @@
 # with the tree's uncommitted changes to tracked files), so a task that starts hours later runs what was
 # submitted and its record names that commit. The job file names the python it was made with, as an
 # absolute path checked to import torch and gymnasium (set PYTHON=/path/to/venv/bin/python to choose).
-# The array asks SLURM for --requeue and for SIGUSR1 a tenth of the time limit before it (at least 20 s,
+# The array asks SLURM for --requeue and for SIGUSR1 a tenth of the time limit before it (at least 10 s,
 # at most 300 s; SLURM may send it up to 60 s earlier still): the run answers with a checkpoint, and the
 # task requeues itself (`scontrol requeue`), to resume from it. A task exits 0 when its run is done, 1
 # when it failed, 75 when it was stopped with its checkpoint kept. --workers N becomes the array's %N
@@ -158,7 +158,7 @@ if [[ -n "$task" ]]; then  # one task of a SLURM array (or run by hand): line $t
     # SIGUSR1 is the job file's notice that the time limit is near. SLURM requeues a task on preemption, a
     # node failure or `scontrol requeue`, never for its time limit: the task puts itself back in the queue.
     if ((status == STOPPED)) && [[ "$stop_signal" == USR1 && -n "$array_task" ]]; then
-        echo "requeue $array_task: its time limit is near; it resumes from the checkpoint when it runs again"
+        echo "requeue $array_task at $(date -u '+%F %T'): its time limit is near; it resumes from the checkpoint when it runs again"
         scontrol requeue "$array_task" || echo "FAIL  requeue $array_task: submit the sweep again to resume it"
     fi
     exit $status
@@ -240,13 +240,14 @@ if ((slurm)); then
     time_option='^(--time[= ]|-t ?)(.+)$'
     for line in "${sbatch_lines[@]}"; do [[ "$line" =~ $time_option ]] && time_limit="${BASH_REMATCH[2]}"; done
     [[ -n "$time_limit" ]] || { time_limit="$SLURM_TIME_DEFAULT"; sbatch_lines+=("--time=$time_limit"); }
-    # SIGUSR1 comes a tenth of the limit before it: at least 20 s (the run's last iteration and checkpoint,
-    # and the requeue), at most 300 s. SLURM checks its timers every 30 s and may send it up to 60 s earlier.
+    # SIGUSR1 comes a tenth of the limit before it, at most 300 s, at least 10 s: enough for the run's last
+    # iteration and checkpoint and the requeue, and a task past its limit still gets KillWait (30 s by
+    # default) after SIGTERM. SLURM checks its timers every 30 s and may send it up to 60 s earlier.
     if [[ "${time_limit^^}" =~ ^(UNLIMITED|INFINITE)$ ]]; then lead=300  # no limit: the signal never comes
     else
         limit="$(limit_seconds "$time_limit")" ||
             die "--slurm-opts: '$time_limit' is not a SLURM time limit (M, M:S, H:M:S, D-H, D-H:M or D-H:M:S)"
-        lead=$((limit / 10 < 20 ? 20 : limit / 10 > 300 ? 300 : limit / 10))
+        lead=$((limit / 10 < 10 ? 10 : limit / 10 > 300 ? 300 : limit / 10))
     fi
 
     # The job names the python by its absolute path, checked here: a compute node's own `python`, or a

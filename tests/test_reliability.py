@@ -237,7 +237,7 @@ def test_sigterm_to_a_slurm_task_checkpoints_and_its_requeue_resumes(tmp_path):
     task_env = {**os.environ, "SLURM_ARRAY_TASK_ID": "1"}
     task = subprocess.Popen(["bash", str(job)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=task_env)
     wait_for_checkpoint(out, 1024)
-    task.send_signal(signal.SIGUSR1)  # what --signal=B:USR1@300 sends to the batch shell before the time limit
+    task.send_signal(signal.SIGUSR1)  # what the job's --signal sends to the batch shell before the time limit
     output, _ = task.communicate(timeout=120)
     assert task.returncode == 75 and "stop  ppo__Hopper-v5__1 (its checkpoint is kept" in output  # stopped, not failed
     log = (out / "logs" / "ppo__Hopper-v5__1.log").read_text()

@@ -160,7 +160,7 @@ def test_slurm_refuses_a_python_without_torch_and_gymnasium(tmp_path):
 
 def test_slurm_signal_lead_fits_the_time_limit(tmp_path, fake_python):
     env, _ = fake_python
-    for opts, lead in (("--time=00:02:00", 20), ("-t 30", 180), ("--time 2-00:00:00", 300), ("--mem=4G", 300)):
+    for opts, lead in (("--time=00:02:00", 12), ("-t 1", 10), ("-t 30", 180), ("--time 2-00:00:00", 300), ("--mem=4G", 300)):
         out = tmp_path / opts.replace(" ", "_")
         assert sweep("--agents", "ppo", "--envs", "Hopper-v5", "--seeds", "1", "--out", str(out), "--slurm",
                      "--slurm-opts", opts, env=env).returncode == 0
