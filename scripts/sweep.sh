@@ -32,7 +32,7 @@
 # at most 300 s; SLURM may send it up to 60 s earlier still): the run answers with a checkpoint, and the
 # task requeues itself (`scontrol requeue`), to resume from it. A task exits 0 when its run is done, 1
 # when it failed, 75 when it was stopped with its checkpoint kept. --workers N becomes the array's %N
-# throttle; the time limit is 24:00:00 unless --slurm-opts gives --time.
+# throttle; the time limit is 24:00:00 unless --slurm-opts gives --time. More in docs/slurm.md.
 set -uo pipefail
 
 # Agent name -> script and flags: the paper's five agents (Fig. 3), the exploration ablations (Fig. 4),
