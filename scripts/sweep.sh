@@ -158,7 +158,8 @@ if [[ -n "$task" ]]; then  # one task of a SLURM array (or run by hand): line $t
     # SIGUSR1 is the job file's notice that the time limit is near. SLURM requeues a task on preemption, a
     # node failure or `scontrol requeue`, never for its time limit: the task puts itself back in the queue.
     if ((status == STOPPED)) && [[ "$stop_signal" == USR1 && -n "$array_task" ]]; then
-        echo "requeue $array_task at $(date -u '+%F %T'): its time limit is near; it resumes from the checkpoint when it runs again"
+        echo "requeue $array_task at $(date -u '+%F %T'): its time limit is near;" \
+            "it resumes from the checkpoint when it runs again"
         scontrol requeue "$array_task" || echo "FAIL  requeue $array_task: submit the sweep again to resume it"
     fi
     exit $status
@@ -229,7 +230,8 @@ limit_seconds() {
 
 if ((slurm)); then
     if ((total == 0)); then
-        echo "sweep: nothing to run: every seed is done (a marker in $out/logs${results:+ or a record in $results}); no job written"
+        echo "sweep: nothing to run: every seed is done" \
+            "(a marker in $out/logs${results:+ or a record in $results}); no job written"
         exit 0
     fi
     # --slurm-opts: each option with its value ("--partition cpu" or "--time=01:00:00") on one #SBATCH line.
@@ -255,7 +257,8 @@ if ((slurm)); then
     python="$(command -v "$PYTHON")" || die "PYTHON='$PYTHON' is not a command: set PYTHON=/path/to/venv/bin/python"
     python="$(cd "$(dirname "$python")" && pwd)/${python##*/}"  # absolute, not resolved: a venv's python is a link
     imports="$("$python" -c 'import torch, gymnasium' 2>&1)" ||
-        die "PYTHON=$python cannot import torch and gymnasium ($(tail -n 1 <<< "$imports")): set PYTHON=/path/to/venv/bin/python"
+        die "PYTHON=$python cannot import torch and gymnasium ($(tail -n 1 <<< "$imports")):" \
+            "set PYTHON=/path/to/venv/bin/python"
 
     # A submission reads its own copies of the commands and of the code: a later call, or an edit of the
     # tree while the array waits in the queue, cannot change what its tasks run. The code is a clone of
@@ -268,8 +271,10 @@ if ((slurm)); then
     git clone --quiet --shared --no-checkout "$REPO" "$code" && git -C "$code" checkout --quiet --detach "$commit" ||
         die "--slurm: could not copy commit $commit to $code"
     if ! git -C "$REPO" diff --quiet HEAD; then
-        git -C "$REPO" diff --binary HEAD | git -C "$code" apply || die "--slurm: could not copy the uncommitted changes to $code"
-        echo "note: the tasks run the uncommitted changes to $(git -C "$REPO" diff --name-only HEAD | paste -sd ' ') too (their records say dirty)"
+        git -C "$REPO" diff --binary HEAD | git -C "$code" apply ||
+            die "--slurm: could not copy the uncommitted changes to $code"
+        echo "note: the tasks run the uncommitted changes to" \
+            "$(git -C "$REPO" diff --name-only HEAD | paste -sd ' ') too (their records say dirty)"
     fi
     cp "$commands" "$frozen"
     cat > "$job" <<EOF

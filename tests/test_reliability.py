@@ -234,7 +234,8 @@ def test_sigterm_to_a_slurm_task_checkpoints_and_its_requeue_resumes(tmp_path):
                           env={**os.environ, "PYTHON": sys.executable})  # the job script keeps the python it was made with
     assert made.returncode == 0, made.stderr
     (job,) = out.glob("sweep.*.sbatch")
-    task_env = {**os.environ, "SLURM_ARRAY_TASK_ID": "1"}
+    # Run by hand, outside any SLURM job (were this suite run in one, the task must not requeue it).
+    task_env = {**{k: v for k, v in os.environ.items() if not k.startswith("SLURM_")}, "SLURM_ARRAY_TASK_ID": "1"}
     task = subprocess.Popen(["bash", str(job)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=task_env)
     wait_for_checkpoint(out, 1024)
     task.send_signal(signal.SIGUSR1)  # what the job's --signal sends to the batch shell before the time limit

@@ -104,7 +104,8 @@ def cluster(tmp_path_factory):
     key.chmod(0o600)
     conf = folder / "slurm.conf"
     conf.write_text(slurm_conf(folder))
-    env = {**os.environ, "SLURM_CONF": str(conf)}
+    # Only this cluster's settings: were the suite itself run in a SLURM job, its variables would mislead sbatch.
+    env = {**{k: v for k, v in os.environ.items() if not k.startswith(("SLURM_", "SBATCH_"))}, "SLURM_CONF": str(conf)}
     daemons = []
     try:
         for command in (["munged", "--foreground", "--force", f"--socket={folder}/munge.socket", f"--key-file={key}",

@@ -160,7 +160,8 @@ def test_slurm_refuses_a_python_without_torch_and_gymnasium(tmp_path):
 
 def test_slurm_signal_lead_fits_the_time_limit(tmp_path, fake_python):
     env, _ = fake_python
-    for opts, lead in (("--time=00:02:00", 12), ("-t 1", 10), ("-t 30", 180), ("--time 2-00:00:00", 300), ("--mem=4G", 300)):
+    for opts, lead in (("--time=00:02:00", 12), ("-t 1", 10), ("-t 30", 180), ("--time 2-00:00:00", 300),
+                       ("--mem=4G", 300)):  # the default limit, 24 hours
         out = tmp_path / opts.replace(" ", "_")
         assert sweep("--agents", "ppo", "--envs", "Hopper-v5", "--seeds", "1", "--out", str(out), "--slurm",
                      "--slurm-opts", opts, env=env).returncode == 0
@@ -187,8 +188,12 @@ def test_a_signal_as_the_run_finishes_or_after_costs_the_task_nothing(tmp_path, 
     out = tmp_path / "sweep"
     assert sweep("--agents", "ppo", "--envs", "Hopper-v5", "--seeds", "1", "--out", str(out), "--results",
                  str(tmp_path / "results"), "--slurm", env=env).returncode == 0
+    (tmp_path / "bin").mkdir()  # an scontrol that only notes a call: a requeue would show in the calls
+    (tmp_path / "bin" / "scontrol").write_text('#!/bin/sh\necho "scontrol $*" >> "$FAKE_CALLS"\n')
+    (tmp_path / "bin" / "scontrol").chmod(0o755)
     task = subprocess.Popen(["bash", str(next(out.glob("sweep.*.sbatch")))], stdout=subprocess.PIPE, text=True,
-                            env={**env, "SLURM_ARRAY_TASK_ID": "1", "SLURM_ARRAY_JOB_ID": "7"})
+                            env={**env, "SLURM_ARRAY_TASK_ID": "1", "SLURM_ARRAY_JOB_ID": "7",
+                                 "PATH": f"{tmp_path / 'bin'}{os.pathsep}{os.environ['PATH']}"})
     for stage in ("run", "records"):  # the time limit's notice during the run's last iteration, then during its record
         deadline = time.monotonic() + 60
         while not Path(f"{calls}.{stage}").exists() and time.monotonic() < deadline:
@@ -197,7 +202,8 @@ def test_a_signal_as_the_run_finishes_or_after_costs_the_task_nothing(tmp_path, 
     stdout, _ = task.communicate(timeout=60)
     assert task.returncode == 0 and "done  ppo__Hopper-v5__1" in stdout and "requeue" not in stdout, stdout
     assert calls.read_text().splitlines() == ["run", "records"]  # the record was made, not cut short
-    assert (out / "logs" / "ppo__Hopper-v5__1.done").exists() and not (out / "logs" / "ppo__Hopper-v5__1.stopped").exists()
+    assert (out / "logs" / "ppo__Hopper-v5__1.done").exists()
+    assert not (out / "logs" / "ppo__Hopper-v5__1.stopped").exists()
 
 
 @pytest.mark.parametrize("args, message", [
