@@ -9,7 +9,6 @@ from conftest import REPO
 
 PAGES = [REPO / "README.md", *sorted((REPO / "docs").glob("*.md"))]
 # Pages the README and docs link to that are written on other branches; once merged, they are checked as any other.
-PENDING = {"docs/speed.md", "docs/slurm.md"}
 # `file.py: name` or `file.py: Class.method`, as docs/implementation.md names where the paper's pieces are computed.
 REFERENCE = re.compile(r"`([\w/]+\.py): ([A-Za-z_]\w*(?:\.[A-Za-z_]\w*)?)`")
 LINK = re.compile(r"\]\(([^)#\s]*)(?:#([^)\s]*))?\)")  # (path, anchor): a path empty for this page
@@ -60,8 +59,6 @@ def test_every_relative_link_on_a_page_leads_to_a_file_and_heading_that_exist(pa
         if target.startswith(("http://", "https://", "mailto:")):
             continue
         path = (page.parent / target).resolve() if target else page
-        if str(path.relative_to(REPO)) in PENDING and not path.exists():
-            continue
         if not path.exists() or (anchor and path.suffix == ".md" and anchor not in anchors(path)):
             broken.append(f"{target}#{anchor}" if anchor else target)
     assert not broken, f"{page.name} links to files or headings that do not exist: {broken}"
