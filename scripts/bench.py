@@ -5,6 +5,7 @@ machine's rate on the campaign's workload against an older commit's.
     python scripts/bench.py                      # Hopper-v5, 40,960 steps per seed, --num-seeds 1 2 5 10
     python scripts/bench.py --steps 102400 --env Walker2d-v5 --num-seeds 1 5
     python scripts/bench.py --campaign --baseline a7f3e9a    # the campaign's workload, this tree against a7f3e9a
+    python scripts/bench.py --learner            # where a PPO minibatch step's time goes, eager and compiled
 
 --campaign runs what the campaign runs: two processes at once (one per core), each `ee_ppo.py --schedule
 first_exp --num-seeds 5` or `ppo_gasil.py --num-seeds 5`, on Hopper-v5, Walker2d-v5 and HalfCheetah-v5, and a
@@ -22,6 +23,11 @@ ratio to the 1-seed process of the same script. The 1-seed process runs first an
 ratio is to the mean of the two, so that a machine whose speed drifts during the run shows it (the
 two 1-seed figures differ) instead of skewing the ratios. Peak RSS is the child process's maximum resident set
 size, also as a ratio to S x the 1-seed process's. A benchmark, not a test: it asserts nothing.
+
+--learner times ppo.py's PPO minibatch step (the update is 320 of them a rollout: 10 epochs x 32 minibatches
+of 64) on Hopper's shapes, for 1 and 5 seeds side by side: the loss's forward pass, forward and backward,
+the gradient clip and Adam, then the whole step with the loss under torch.compile, and the single ops the
+2x64 tanh MLPs are made of.
 """
 
 import argparse
@@ -91,6 +97,63 @@ def run_agent(script: str, env_id: str, steps: int, num_seeds: int, runs_dir: st
     return finish_agent(start_agent(REPO, script, env_id, steps, num_seeds, runs_dir), script)
 
 
+def learner(repeats: int = 640) -> None:
+    import torch
+
+    sys.path.insert(0, str(REPO))
+    import ppo
+
+    torch.set_num_threads(1)
+
+    def per_call(function) -> float:
+        for _ in range(repeats // 10):
+            function()
+        start = time.perf_counter()
+        for _ in range(repeats):
+            function()
+        return (time.perf_counter() - start) / repeats * 1e6
+
+    print("| seeds | loss forward | forward + backward | grad clip | Adam (fused) | whole step, eager | "
+          "whole step, loss under torch.compile | compile warm-up | tanh of (seeds, 64, 64) | baddbmm 64x64 |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for num_seeds in (1, 5):
+        agent = ppo.Agent(11, 3, [torch.Generator().manual_seed(seed) for seed in range(num_seeds)])
+        seed_params, flat_grad = ppo.flatten_parameters(agent)
+        optimizer = torch.optim.Adam(seed_params, lr=3e-4, eps=1e-5, fused=True)
+        obs, actions = torch.randn(num_seeds, 64, 11), torch.randn(num_seeds, 64, 3)
+        old_logprobs, advantages, returns, values = (torch.randn(num_seeds, 64) for _ in range(4))
+
+        def loss(obs, actions, old_logprobs, advantages, returns, values):  # ppo.py's, at its defaults
+            ratio = (agent.log_prob(obs, actions) - old_logprobs).exp()
+            advantages = (advantages - advantages.mean(1, keepdim=True)) / (advantages.std(1, keepdim=True) + 1e-8)
+            pg_loss = torch.max(-advantages * ratio, -advantages * torch.clamp(ratio, 0.8, 1.2)).mean(1)
+            new_value = agent.get_value(obs)
+            v_clipped = values + torch.clamp(new_value - values, -0.2, 0.2)
+            v_loss = 0.5 * torch.max((new_value - returns).pow(2), (v_clipped - returns).pow(2)).mean(1)
+            return (pg_loss + 0.5 * v_loss).sum()
+
+        def forward_backward(loss_function=loss):
+            flat_grad.zero_()
+            loss_function(obs, actions, old_logprobs, advantages, returns, values).backward()
+
+        def step(loss_function=loss):
+            forward_backward(loss_function)
+            ppo.clip_grad_norms(flat_grad, 0.5)
+            optimizer.step()
+
+        compiled = torch.compile(loss)
+        start = time.perf_counter()
+        step(compiled)
+        warm_up = time.perf_counter() - start
+        hidden, weight, bias = torch.randn(num_seeds, 64, 64), torch.randn(num_seeds, 64, 64), torch.randn(num_seeds, 1, 64)
+        figures = [per_call(lambda: loss(obs, actions, old_logprobs, advantages, returns, values)),
+                   per_call(forward_backward), per_call(lambda: ppo.clip_grad_norms(flat_grad, 0.5)),
+                   per_call(optimizer.step), per_call(step), per_call(lambda: step(compiled))]
+        ops = [per_call(lambda: torch.tanh(hidden)), per_call(lambda: torch.baddbmm(bias, hidden, weight))]
+        print(f"| {num_seeds} | " + " | ".join(f"{figure:.0f} µs" for figure in figures) + f" | {warm_up:.1f} s | "
+              + " | ".join(f"{op:.1f} µs" for op in ops) + " |", flush=True)
+
+
 CAMPAIGN_TASKS = ["Hopper-v5", "Walker2d-v5", "HalfCheetah-v5"]
 # (script, flags, processes at once, seeds a process): the campaign's two workloads, and a lone 1-seed process
 CAMPAIGN_WORKLOADS = [("ee_ppo.py", ["--schedule", "first_exp"], 2, 5), ("ppo_gasil.py", [], 2, 5),
@@ -153,7 +216,11 @@ def main() -> None:
     parser.add_argument("--baseline", default="a7f3e9a", help="with --campaign: the commit to compare against")
     parser.add_argument("--rounds", type=int, default=2, help="with --campaign: measurements of each commit")
     parser.add_argument("--tasks", nargs="+", default=CAMPAIGN_TASKS, help="with --campaign: the tasks")
+    parser.add_argument("--learner", action="store_true", help="where a PPO minibatch step's time goes")
     args = parser.parse_args()
+    if args.learner:
+        learner()
+        return
     if args.campaign:
         if args.steps < 2048 or args.rounds < 1:
             parser.error(f"--steps must be at least 2048 and --rounds at least 1, got {args.steps} and {args.rounds}")
