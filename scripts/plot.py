@@ -429,7 +429,8 @@ def write_plot(every_run: dict, agents: list[str], out: Path, points: int, title
             shade_stages(ax, stages)
             ax.set_title(env)
             ax.xaxis.set_major_formatter(EngFormatter(sep=""))  # 200k, 1M: readable in a narrow panel
-            ax.xaxis.set_major_locator(MaxNLocator(5))
+            # Round steps only (250k, 500k, 1M), not matplotlib's 800k or 1.6M: the schedules switch at such steps
+            ax.xaxis.set_major_locator(MaxNLocator(5, steps=[1, 2, 2.5, 5, 10]))
             ax.set_xlim(0, max(ax.get_xlim()[1], max_step))
             ax.grid(alpha=0.3, linewidth=0.5)
             if i % columns == 0:
