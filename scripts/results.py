@@ -29,6 +29,15 @@ run whose checkpoint stayed on a machine that went away (run directories live ou
 session on a new machine goes on from the committed records), as a JSON list of {"env", "agent", "seeds",
 "lost_at_step", "commit"}. A record never shows this (the second run knows nothing of the first), and a
 careful experimenter reports every repeated run, so the page names them.
+
+The 3M-step grid (Fig. 3's agents but ppo_rnd, on Hopper, Walker2d and HalfCheetah, then Swimmer; seeds 1-5,
+3,000,000 steps; scripts/campaign_3m.plan) has its own store, STORE/3m/{env}/{agent}/seed{S}.json, and its own
+page beside --out, OUT_3m.md (docs/results_3m.md), made by the same command: its provenance (it is to be run on
+one frozen commit of its own), progress, figure (results/fig3_3m.png) and the five questions it is run for, each
+answered by the rule stated beside it. Its records never enter the 1M page, nor the 1M records its page, but
+for one line of the last question, which quotes the 1M grid's answer beside the 3M one, labelled so. A page of
+its own rather than a part of results.md: the two grids' provenance, progress and answers then cannot be read
+as one, and the 1M page stays as it was but for the line linking the 3M one.
 """
 
 import argparse
@@ -88,18 +97,37 @@ ABLATIONS = ["ee_first_exp", "ee_random_exp", "ee_no_exp"]
 DIRECT = ["direct_b1", "direct_b2", "direct_b4", "direct_b8", "direct_b16"]  # beta 1 to 16, rising
 MAX_PAIRS_OUT_OF_ORDER = 1  # claim 14 (c): of the ten pairs of betas, how many may have the larger beta's mean above
 
+# The 3M-step grid: its own store (STORE/3m, a folder deeper than the 1M grids', so that their loader never reads
+# it), steps, agents and tasks; Swimmer's cells are run last, if the machine has the time, and answer nothing.
+STORE_3M, STEPS_3M = "3m", 3_000_000
+POINTS_3M = 150  # step bins per curve: 20k steps each, as the 1M figures' 50
+BASELINES_3M = ["ppo", "ppo_gasil"]  # claim (a)'s baselines that the grid runs (not ppo_rnd)
+AGENTS_3M = BASELINES_3M + EE_AGENTS + ["ee_imitate_only"]
+GRIDS_3M = {
+    "main": Grid("Fig. 3 at 3M steps on Hopper, Walker2d and HalfCheetah", AGENTS_3M, MAIN_TASKS, BASELINES_3M),
+    "swimmer": Grid("Fig. 3 at 3M steps on Swimmer (run last, if the machine has the time)", AGENTS_3M, [SWIMMER],
+                    BASELINES_3M),
+}
+# Question 1, EE_interval's later exploration stages: a seed's return in a window is the mean of its record's
+# (10k-step) bins there; a task shows the drop and climb with at least SHOWS of its 5 seeds, not with at most
+# SHOWS_NOT. With no effect, five exchangeable windows (before, stage 1's end, between, stage 2's end, the run's
+# end), a seed shows both stages' drop and climb in 16 of the 120 orders of five values, 2 times in 15, and 4 or
+# more of 5 seeds do 1 time in 700; a schedule that drops and climbs as the paper says ("an obvious performance
+# drop") would rarely fail a seed, and 2 or 3 seeds are neither.
+WINDOW, SHOWS, SHOWS_NOT = 50_000, 4, 1
+
 Records = dict[tuple[str, str, int], dict]  # (env, agent, seed) -> record
 
 
-def load_records(store: Path) -> tuple[Records, int]:
-    """The records of the grids, and how many other records the store holds."""
-    cells = {(env, agent) for grid in GRIDS.values() for env in grid.tasks for agent in grid.agents}
+def load_records(store: Path, grids: dict[str, Grid] = GRIDS, steps: int = STEPS) -> tuple[Records, int]:
+    """The records of the grids (of runs this many steps long), and how many other records the store holds."""
+    cells = {(env, agent) for grid in grids.values() for env in grid.tasks for agent in grid.agents}
     records, left_out = {}, 0
     for path in sorted(store.glob("*/*/seed*.json")):
         try:
             record = json.loads(path.read_text())
             key, flags = (record["env"], record["agent"], record["seed"]), record["flags"]
-            in_grid = key[:2] in cells and key[2] in SEEDS and flags["total_timesteps"] == STEPS and flags["episodic"]
+            in_grid = key[:2] in cells and key[2] in SEEDS and flags["total_timesteps"] == steps and flags["episodic"]
         except (OSError, ValueError, KeyError, TypeError) as error:
             sys.exit(f"error: {path} is not a record of scripts/records.py ({type(error).__name__}: {error})")
         if in_grid:
@@ -114,9 +142,11 @@ def cell_records(records: Records, env: str, agent: str) -> list[dict]:
     return [records[(env, agent, seed)] for seed in SEEDS if (env, agent, seed) in records]
 
 
-def finals(records: Records, env: str, agent: str) -> np.ndarray:
-    """The final returns of an agent's seeds on a task, in seed order."""
-    return np.array([record["final_return"] for record in cell_records(records, env, agent)])
+def finals(records: Records, env: str, agent: str, at: int | None = None) -> np.ndarray:
+    """The final returns of an agent's seeds on a task, in seed order; with `at`, each seed's return at that step
+    instead (span_return: over the last 10% of its first `at` steps)."""
+    group = cell_records(records, env, agent)
+    return np.array([record["final_return"] if at is None else span_return(record, at) for record in group])
 
 
 def runs_done(records: Records, agents: list[str], tasks: list[str]) -> tuple[int, int]:
@@ -151,23 +181,26 @@ def probability_with_ci(x: np.ndarray, y: np.ndarray) -> tuple[float, float, flo
     return float(plot.probability_of_improvement(x, y)[0]), low, high
 
 
-def improvement(records: Records, env: str, agent: str, baseline: str) -> tuple[float, float, float] | None:
+def improvement(records: Records, env: str, agent: str, baseline: str,
+                at: int | None = None) -> tuple[float, float, float] | None:
     """P(a seed of agent ends above a seed of baseline) on the task (plot.py's probability of improvement on one
     task: ties half), with its 95% stratified-bootstrap CI where each has 5 seeds (else nan); None without runs
-    of both."""
-    x, y = finals(records, env, agent)[:, None], finals(records, env, baseline)[:, None]
+    of both. With `at`, their returns at that step (finals) in place of their final returns."""
+    x, y = finals(records, env, agent, at)[:, None], finals(records, env, baseline, at)[:, None]
     return probability_with_ci(x, y) if x.size and y.size else None
 
 
-def improvement_table(records: Records, tasks: list[str], agents: list[str], baselines: list[str]) -> tuple[list, list]:
+def improvement_table(records: Records, tasks: list[str], agents: list[str], baselines: list[str],
+                      at: int | None = None) -> tuple[list, list]:
     """Each agent's P(agent > baseline) on each task, as (estimate, low, high) or None, and the table showing them;
-    an agent is not compared with itself (— in the table, nothing in the list)."""
+    an agent is not compared with itself (— in the table, nothing in the list). With `at`, at that step."""
     lines = ["| task | agent | " + " | ".join(f"P(> {baseline})" for baseline in baselines) + " |",
              "|---|---|" + "---|" * len(baselines)]
     found = []
     for env in tasks:
         for agent in agents:
-            row = [improvement(records, env, agent, baseline) if baseline != agent else "—" for baseline in baselines]
+            row = [improvement(records, env, agent, baseline, at) if baseline != agent else "—"
+                   for baseline in baselines]
             found += [p for p in row if p != "—"]
             lines.append(f"| {env} | {agent} | " + " | ".join(p if p == "—" else with_ci(*p, 2) if p else "no runs"
                                                               for p in row) + " |")
@@ -180,11 +213,12 @@ def above_half(found: list[tuple[float, float, float]]) -> str:
             "no" if any(high < 0.5 for _, _, high in found) else "unclear")
 
 
-def claim_a(records: Records) -> tuple[str, str, list[str]]:
-    found, table = improvement_table(records, MAIN_TASKS, EE_AGENTS, BASELINES)
-    answer = pending(records, EE_AGENTS + BASELINES, MAIN_TASKS) or above_half(found)  # pending, else all have CIs
+def claim_a(records: Records, baselines: list[str] = BASELINES) -> tuple[str, str, list[str]]:
+    found, table = improvement_table(records, MAIN_TASKS, EE_AGENTS, baselines)
+    answer = pending(records, EE_AGENTS + baselines, MAIN_TASKS) or above_half(found)  # pending, else all have CIs
     rule = ("yes if, on each of Hopper, Walker2d and HalfCheetah, both EE agents' P(EE > baseline) over each of "
-            "ppo, ppo_rnd and ppo_gasil has a 95% CI above 0.5; no if any has a CI below 0.5; else unclear.")
+            f"{', '.join(baselines[:-1])} and {baselines[-1]} has a 95% CI above 0.5; no if any has a CI below 0.5; "
+            "else unclear.")
     return answer, rule, table
 
 
@@ -255,12 +289,16 @@ def claim_c(records: Records, randoms: dict[str, float], stds: dict[str, float])
     return answer, rule, lines
 
 
+def at_or_above(found: list[tuple[float, float, float]]) -> str:
+    """Claim (d)'s second part: no if any P(ee_first_exp > ee_interval) has a 95% CI below 0.5, yes if none does
+    and every estimate is at least 0.5, else unclear."""
+    return ("no" if any(high < 0.5 for _, _, high in found) else
+            "yes" if all(estimate >= 0.5 for estimate, _, _ in found) else "unclear")
+
+
 def claim_d(records: Records) -> tuple[str, str, list[str]]:
     found, table = improvement_table(records, ORDER_TASKS, ["ee_first_exp"], ["ee_interval"])
-    order = pending(records, EE_AGENTS, ORDER_TASKS)
-    if not order:
-        order = ("no" if any(high < 0.5 for _, _, high in found) else
-                 "yes" if all(estimate >= 0.5 for estimate, _, _ in found) else "unclear")
+    order = pending(records, EE_AGENTS, ORDER_TASKS) or at_or_above(found)
     answer = "no" if order == "no" else order if order.startswith("pending") else "unclear"
     rule = ("two parts. EE_interval drops in its exploration stage: unclear in these runs. At 1M steps the interval "
             "schedule (ee_ppo.py's period 1M, duty 0.25) holds one period, exploring 0-250k and imitating 250k-1M, "
@@ -322,18 +360,23 @@ def direct_claim_d(records: Records) -> tuple[str, str, list[str]]:
     return answer, rule, table
 
 
-def versus_answer(records: Records, agent: str, baseline: str) -> tuple[str, str, list[str]]:
-    """A question of ours (ee_adaptive's; ee_imitate_only's), against one baseline: P(agent > baseline)
-    over Hopper, Walker2d and HalfCheetah together (rliable's probability of improvement: the per-task chances
-    averaged over the tasks), with its 95% stratified-bootstrap CI over 3 tasks x 5 v 5 seeds."""
-    agents = [agent, baseline]
-    answer = pending(records, agents, MAIN_TASKS)
+def over_main_tasks(records: Records, agent: str, baseline: str, at: int | None = None) -> tuple[float, float, float]:
+    """P(agent > baseline) over Hopper, Walker2d and HalfCheetah together (rliable's probability of improvement: the
+    per-task chances averaged over the tasks), with its 95% stratified-bootstrap CI over 3 tasks x 5 v 5 seeds; with
+    `at`, of their returns at that step (finals). Every seed of both must be in."""
+    # Tasks in plot.py's (sorted) order: the same resamples as its aggregate's, so the page shows one CI for this P.
+    x, y = (np.array([finals(records, env, who, at) for env in sorted(MAIN_TASKS)]).T for who in (agent, baseline))
+    low, high = plot.bootstrap_ci(plot.probability_of_improvement, x, y)
+    return float(plot.probability_of_improvement(x, y)[0]), low, high
+
+
+def versus_answer(records: Records, agent: str, baseline: str, at: int | None = None) -> tuple[str, str, list[str]]:
+    """A question of ours (ee_adaptive's; ee_imitate_only's), against one baseline: over_main_tasks' P(agent >
+    baseline) and its CI (with `at`, at that step)."""
+    answer = pending(records, [agent, baseline], MAIN_TASKS)
     lines = []
     if not answer:
-        # Tasks in plot.py's (sorted) order: the same resamples as its aggregate's, so the page shows one CI for this P.
-        x, y = (np.array([finals(records, env, agent) for env in sorted(MAIN_TASKS)]).T for agent in agents)
-        estimate = float(plot.probability_of_improvement(x, y)[0])
-        low, high = plot.bootstrap_ci(plot.probability_of_improvement, x, y)
+        estimate, low, high = over_main_tasks(records, agent, baseline, at)
         answer = "beats it" if low > 0.5 else "falls short of it" if high < 0.5 else "level: no difference shown"
         lines.append(f"- P({agent} > {baseline}) over the three tasks: {with_ci(estimate, low, high, 2)} "
                      f"(3 tasks × 5 vs 5 seeds)")
@@ -344,11 +387,18 @@ def versus_answer(records: Records, agent: str, baseline: str) -> tuple[str, str
     return answer, rule, lines
 
 
+def window_return(record: dict, start: int, end: int) -> float:
+    """The mean of a run's episodic-return bins over steps (start, end] (nan with none), each bin the mean return of
+    the episodes that end in it: bins start // size to end // size - 1, the window itself where the bin width
+    divides its ends (the records' 10k steps, the windows' 50k and 100k)."""
+    size = record["bin_steps"]
+    values = [v for v in record["curves"]["episodic_return"][start // size:end // size] if v is not None]
+    return float(np.mean(values)) if values else float("nan")
+
+
 def span_return(record: dict, end: int) -> float:
     """The mean of a run's episodic-return bins over the last 10% of its first `end` steps (nan with none)."""
-    size = record["bin_steps"]
-    values = [v for v in record["curves"]["episodic_return"][(end - end // 10) // size:end // size] if v is not None]
-    return float(np.mean(values)) if values else float("nan")
+    return window_return(record, end - end // 10, end)
 
 
 def bin_ending_at(record: dict, name: str, end: int) -> float:
@@ -690,6 +740,192 @@ def grid_section(records: Records, name: str, grid: Grid, out: Path, random_path
     return lines
 
 
+# ======== The 3M-step grid's page: its five questions, its figure ========================================
+def later_stages(record: dict) -> list[tuple[int, int, int]]:
+    """An interval run's exploration stages after its first, from its own --period and --duty, as (start, end,
+    following): following is the next stage's start, or after the last stage the run's end (its last bin's)."""
+    period = record["flags"]["period"]
+    explore = round(record["flags"]["duty"] * period)
+    run_end = record["bin_steps"] * len(record["curves"]["episodic_return"])
+    return [(start, start + explore, min(start + period, run_end)) for start in range(period, run_end, period)
+            if start + explore < run_end]
+
+
+def interval_drops(records: Records) -> tuple[str, str, list[str]]:
+    """Question 1, claim (d)'s first part: seed by seed, does ee_interval's return drop in each later exploration
+    stage and climb after it? (answer, rule, evidence)"""
+    window = f"{WINDOW // 1000}k"
+    rule = (f"for each seed of ee_interval and each exploration stage after its first (from the run's own --period "
+            f"and --duty; at ee_ppo.py's defaults, 1M and 0.25, the stages 1M-1.25M and 2M-2.25M), its return in a "
+            f"window of steps is the mean of its record's 10k-step bins there, each bin the mean return of the "
+            f"episodes that end in it. The seed drops in the stage if its return over the stage's last {window} "
+            f"steps is below its return over the {window} steps before the stage starts, and climbs after it if its "
+            f"return over the {window} steps before the next stage starts (after the last stage, the run's last "
+            f"{window}) is above the stage's last {window}; a window without episodes shows neither. A seed shows "
+            f"the claim if it drops and climbs in every later stage; a task shows it if at least {SHOWS} of its 5 "
+            f"seeds do, does not if at most {SHOWS_NOT} does, else it is unclear. yes if Hopper, Walker2d and "
+            "HalfCheetah each show it; no if any of them does not; else unclear. With no effect (the five windows' "
+            f"returns exchangeable) a seed shows it 2 times in 15, and {SHOWS} or more of 5 seeds 1 time in 700. "
+            "Swimmer's seeds, once in, are counted below and not in the answer.")
+    rows, counts, verdicts = [], [], {}
+    for env in MAIN_TASKS + [SWIMMER]:
+        group = cell_records(records, env, "ee_interval")
+        shown, stage_counts = 0, {}  # stage -> [seeds that drop, seeds that climb]
+        for record in group:
+            seen = []
+            for start, end, following in later_stages(record):
+                before, late, after = (window_return(record, edge - WINDOW, edge) for edge in (start, end, following))
+                drops, climbs = bool(late < before), bool(after > late)  # False where a window is nan
+                stage = f"{plot.steps_text(start)}-{plot.steps_text(end)}"
+                stage_counts.setdefault(stage, [0, 0])
+                stage_counts[stage][0] += drops
+                stage_counts[stage][1] += climbs
+                seen.append(drops and climbs)
+                rows.append(f"| {env} | {record['seed']} | {stage} | " + " | ".join(
+                    "no episodes" if np.isnan(value) else f"{value:.1f}" for value in (before, late, after))
+                    + f" | {'yes' if drops else 'no'} | {'yes' if climbs else 'no'} |")
+            shown += bool(seen) and all(seen)
+        if not group:
+            continue
+        verdict = ("shows it" if shown >= SHOWS else "does not show it" if shown <= SHOWS_NOT else "unclear")
+        verdict = verdict if len(group) == len(SEEDS) else f"{len(group)} of {len(SEEDS)} seeds in"
+        counts.append(f"- {env}: {shown} of {len(group)} seeds drop and climb in every later stage ("
+                      + "; ".join(f"{stage}: {drop} drop, {climb} climb after" for stage, (drop, climb)
+                                  in stage_counts.items()) + f"): **{verdict}**"
+                      + (" (not in the answer)" if env not in MAIN_TASKS else ""))
+        verdicts[env] = verdict
+    answer = pending(records, ["ee_interval"], MAIN_TASKS)
+    if not answer:
+        main = [verdicts[env] for env in MAIN_TASKS]
+        answer = ("yes" if all(v == "shows it" for v in main) else
+                  "no" if "does not show it" in main else "unclear")
+    table = [f"| task | seed | stage | return, the {window} before it | its last {window} | the {window} before the "
+             "next stage (or the run's end) | drops | climbs after |", "|---|---|---|---|---|---|---|---|", *rows]
+    return answer, rule, [*counts, "", *table] if rows else ["No runs of ee_interval yet."]
+
+
+def first_exp_at_or_above_3m(records: Records) -> tuple[str, str, list[str]]:
+    """Question 2, claim (d)'s second part at 3M: the 1M rule (at_or_above) on the three tasks, with Swimmer's row
+    shown once in, and P over the three tasks together."""
+    found, table = improvement_table(records, MAIN_TASKS, ["ee_first_exp"], ["ee_interval"])
+    if any(cell_records(records, SWIMMER, agent) for agent in EE_AGENTS):
+        table += improvement_table(records, [SWIMMER], ["ee_first_exp"], ["ee_interval"])[1][2:]
+    answer, lines = pending(records, EE_AGENTS, MAIN_TASKS), []
+    if not answer:
+        answer = at_or_above(found)
+        together = with_ci(*over_main_tasks(records, "ee_first_exp", "ee_interval"), 2)
+        lines = [f"- P(ee_first_exp > ee_interval) over the three tasks: {together} (3 tasks × 5 vs 5 seeds)", ""]
+    rule = ("the 1M rule of claim (d)'s second part, on the 3M runs' final returns (their last 10% of steps), on "
+            "Hopper, Walker2d and HalfCheetah: no if any task's P(ee_first_exp > ee_interval) has a 95% CI below 0.5; "
+            "yes if none does and every estimate is at least 0.5; else unclear. The 1M rule took Swimmer as well; "
+            "here its row, once its runs are in, is shown and not counted, so that the answer waits only for the "
+            "three tasks. Beside it, P over the three tasks together (the per-task chances averaged), with its CI.")
+    return answer, rule, [*lines, *table]
+
+
+def claim_a_3m(records: Records) -> tuple[str, str, list[str]]:
+    """Question 3: claim (a)'s 1M rule on the 3M runs, against the baselines this grid runs."""
+    answer, rule, table = claim_a(records, BASELINES_3M)
+    return answer, ("the 1M rule of claim (a), on the 3M runs' final returns (their last 10% of steps), against the "
+                    "two baselines this grid runs (not ppo_rnd): " + rule), table
+
+
+def imitation_holds(records: Records, records_1m: Records, baseline: str, page_1m: str) -> tuple[str, str, list[str]]:
+    """Question 4 against one baseline: our 1M finding's question (versus_answer) at 3M, at 1M within the 3M runs,
+    and, quoted, the 1M grid's answer; does the 3M answer keep the 1M grid's?"""
+    agent = "ee_imitate_only"
+    asked = [("At 3M steps (final returns)", versus_answer(records, agent, baseline)),
+             (f"At 1M within these runs (each seed's bins over {STEPS - STEPS // 10:,}-{STEPS:,})",
+              versus_answer(records, agent, baseline, at=STEPS)),
+             (f"The 1M grid ([{page_1m}]({page_1m}#imitation-from-the-first-step-ees-reward-or-its-staged-start-ours)"
+              ", its final returns)", versus_answer(records_1m, agent, baseline))]
+    (at_3m, *_), _, (in_1m, *_) = (said for _, said in asked)
+    answer = (at_3m if at_3m.startswith("pending") else
+              f"pending (the 1M grid: {in_1m.removeprefix('pending (')}" if in_1m.startswith("pending") else
+              "holds" if at_3m == in_1m else "changes")
+    lines = [f"- {label}: **{said}**" + (f"; {evidence[0][2:]}" if evidence else "")
+             for label, (said, _, evidence) in asked]
+    if not at_3m.startswith("pending"):
+        lines += ["", f"| task | P({agent} > {baseline}) at 3M | at 1M within these runs |", "|---|---|---|"]
+        lines += [f"| {env} | {with_ci(*improvement(records, env, agent, baseline), 2)} | "
+                  f"{with_ci(*improvement(records, env, agent, baseline, at=STEPS), 2)} |" for env in MAIN_TASKS]
+    rule = (f"the 1M question's rule ([{page_1m}]({page_1m})): over Hopper, Walker2d and HalfCheetah together, "
+            f"P({agent} > {baseline}), the chance that a seed of {agent} ends above a seed of {baseline} on the "
+            "same task, averaged over the tasks: beats it if its 95% CI lies above 0.5, falls short of it if below "
+            "0.5, else level: no difference shown. Asked of the 3M runs' final returns (their last 10% of steps), of "
+            f"the same runs at 1M (each seed's mean of its 10k-step bins over {STEPS - STEPS // 10:,}-{STEPS:,}, the "
+            "steps a 1M run's final return covers) and, quoted, of the 1M grid. The finding holds if the 3M answer "
+            "is the 1M grid's, else it changes. The answer at 1M within these runs says what is not the longer "
+            "training's: a 3M run at 1M is not a 1M run at its end. Its learning rate anneals over 3M steps, so at "
+            "1M it is still 2/3 of its start (2e-4 of 3e-4) where a 1M run's has reached 0, and over the first 1M "
+            "steps it averages 5/6 of the start against a 1M run's 1/2: larger policy steps throughout, and none of "
+            "the small last ones that end a 1M run (RND's predictor and GASIL's discriminator keep their rates in "
+            "both). Where the runs' flags say envpool stepped them (the 1M grid ran on Gymnasium's envs), the "
+            "backend differs too ([speed.md](speed.md#does-the-envpool-backend-learn-the-same)). Where the answer "
+            "at 1M within these runs is not the 1M grid's, the schedule or the backend moved it, and the 3M answer "
+            "is to be read against the former.")
+    return answer, rule, lines
+
+
+def figure_3m(records: Records, out: Path, random_path: Path) -> list[str]:
+    """The 3M grid's figure and plot.py's tables, drawn into out.parent/results/fig3_3m*: Fig. 3's layout, its
+    tasks three panels a row, the exploration stages of both schedules shaded (plot.py shades an agent's where all
+    its seeds explore over the same steps)."""
+    lines = ["", "## Fig. 3 at 3M steps: the five agents, both schedules' exploration stages shaded", ""]
+    (main, main_total), (swimmer, swimmer_total) = (runs_done(records, grid.agents, grid.tasks)
+                                                    for grid in GRIDS_3M.values())
+    if not main + swimmer:
+        return lines + ["No runs yet."]
+    every_run = {}  # (env, agent) -> runs
+    for (env, agent, _), record in sorted(records.items()):
+        every_run.setdefault((env, agent), []).append(plot.record_run(record))
+    title = (f"Fig. 3 at 3M steps: {main} of {main_total} runs on Hopper, Walker2d and HalfCheetah, {swimmer} of "
+             f"{swimmer_total} on Swimmer (seeds 1-5, 3M steps, episodic reward); mean and one std over the seeds")
+    lines += ["![Fig. 3 at 3M steps](results/fig3_3m.png)", "",
+              "Shaded: the exploration stages, ee_interval's 0-250k, 1M-1.25M and 2M-2.25M and ee_first_exp's 0-300k "
+              "at the scripts' defaults, read from the runs' nu. The 1M grid's Fig. 3, other runs, is another file "
+              "(results/fig3.png), with its steps to 1M.", ""]
+    return lines + plot.write_plot(every_run, AGENTS_3M, out.parent / "results" / "fig3_3m", POINTS_3M, title,
+                                   REFERENCE, random_path, BASELINES_3M, leave_out_unscaled=True,
+                                   envs=MAIN_TASKS + [SWIMMER])
+
+
+def page_3m(store: Path, records: Records, left_out: int, out: Path, page_1m: str, random_path: Path,
+            records_1m: Records, command: str) -> list[str]:
+    """The 3M grid's page (out: its path, beside the 1M page named page_1m) from its records, read from store
+    (left_out: the others there): every heading names the horizon."""
+    lines = ["# Results at 3M steps: Fig. 3's agents over the interval schedule's three periods", "",
+             f"Made by `{command}`, which writes [{page_1m}]({page_1m}) (the 1M grids) and this page beside it, from "
+             f"the compact records (scripts/records.py) under `{store}`: {len(records)} of the grid below (seeds 1-5, "
+             f"{STEPS_3M:,} steps, episodic reward; scripts/campaign_3m.plan), and {left_out} others left out (other "
+             "agents, tasks, seeds or run lengths). The 1M grids' records are not read here, but for the 1M grid's "
+             "answer that question 4 quotes, nor these there. These are new runs, not the 1M grid's extended: the "
+             "learning rate anneals to 0 over a run's own length, so a 3M run's first 1M steps are not a 1M run's.", ""]
+    backends = Counter(record["flags"].get("env_backend", "gymnasium") for record in records.values())
+    lines += (provenance(records) + ["- Environments stepped by (the runs' --env-backend): " + ", ".join(
+        f"{backend} ({count} runs)" for backend, count in backends.most_common())] if records else
+              ["- No records yet."]) + started_over(store)
+    lines += ["", "## Progress at 3M steps", ""]
+    for grid in GRIDS_3M.values():
+        lines += progress(records, grid)
+    intro = ("Each rule was written before the grid's first run. Each answer follows its rule from the records above, "
+             "and is `pending (k of n runs)` until every run it needs (its agents × Hopper, Walker2d and HalfCheetah "
+             "× seeds 1-5) is in, though its evidence shows what is in. P(A > B) is the probability of improvement, "
+             f"as on [{page_1m}]({page_1m}): the chance that a seed of A ends above a seed of B on the task (ties "
+             "half), with its 95% stratified-bootstrap CI (rliable, 2,000 resamples) where each has 5 seeds. What "
+             "the longer runs change in the 1M answers: [discussion.md](discussion.md#at-3m-steps), written by hand.")
+    questions = [
+        ("1. (d), first part, at 3M steps: EE_interval drops in its later exploration stages and climbs after each",
+         interval_drops(records)),
+        ("2. (d), second part, at 3M steps: EE_first_exp ends at or above EE_interval",
+         first_exp_at_or_above_3m(records)),
+        ("3. (a) at 3M steps: EE beats PPO and PPO+GASIL on Walker2d, Hopper and HalfCheetah", claim_a_3m(records)),
+        *[(f"4. The 1M finding at 3M steps: ee_imitate_only against {baseline}",
+           imitation_holds(records, records_1m, baseline, page_1m)) for baseline in GRIDS["imitate"].baselines]]
+    lines += ["", *claim_section("Questions at 3M steps", intro, questions)]
+    return lines + figure_3m(records, out, random_path)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("store", type=Path, help="the results store, e.g. results/")
@@ -704,12 +940,16 @@ def main() -> None:
     # Before anything is written: a missing random-policy return ends the program here.
     randoms, stds = (plot.random_returns(args.random_returns, tasks, key) for key in ("return", "std"))
     records, left_out = load_records(args.store)
+    records_3m, left_out_3m = load_records(args.store / STORE_3M, GRIDS_3M, STEPS_3M)
     command = shlex.join(["python", "scripts/results.py", *sys.argv[1:]])
+    out_3m = args.out.with_name(f"{args.out.stem}_3m{args.out.suffix}")  # the 3M grid's page, beside this one
     lines = ["# Results: the paper's Figs. 3-5, adaptive nu and imitation from the first step", "",
              f"Made by `{command}` from the compact records (scripts/records.py) under `{args.store}`: "
              f"{len(records)} of the grids below (seeds 1-5, {STEPS:,} steps, episodic reward), and {left_out} others "
              "left out (other agents, tasks, seeds or run lengths; records in a sub-folder, such as parity/, are "
-             "another study's and not read).", ""]
+             "another study's and not read).", "",
+             f"The 3M-step grid, its records under `{args.store / STORE_3M}`, has its own page made by the same "
+             f"command: [{out_3m.name}]({out_3m.name}).", ""]
     lines += (provenance(records) if records else ["- No records yet."]) + started_over(args.store)
     lines += ["", "## Progress", "", "Each grid counts the runs it shares with Fig. 3's (ee_first_exp, ee_interval and "
               "ppo_gasil on Hopper, Walker2d and HalfCheetah), which are run once.", ""]
@@ -721,6 +961,10 @@ def main() -> None:
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text("\n".join(lines) + "\n", encoding="utf-8")
     print(f"wrote {args.out}: {len(records)} runs of the grids, {left_out} other records left out")
+    lines_3m = page_3m(args.store / STORE_3M, records_3m, left_out_3m, out_3m, args.out.name, args.random_returns,
+                       records, command)
+    out_3m.write_text("\n".join(lines_3m) + "\n", encoding="utf-8")
+    print(f"wrote {out_3m}: {len(records_3m)} runs of the 3M grid, {left_out_3m} other records left out")
 
 
 if __name__ == "__main__":

@@ -65,9 +65,11 @@ def assert_clear_error(script: str, flags: list[str], fragment: str, runs_dir: P
 
 
 def write_record(folder: Path, env: str, agent: str, seed: int, final: float, nu: list | None = None,
-                 steps: int = 100_000, provenance: dict | None = None, resumes: list | None = ()) -> None:
-    """A compact record as scripts/records.py writes it: the steps in 10 bins, ending at the final return; with nu
-    (10 bins), an EE agent's; an ee_ppo.py agent's flags hold its --explore-steps default (300k); provenance by
+                 steps: int = 100_000, provenance: dict | None = None, resumes: list | None = (),
+                 curve: list | None = None) -> None:
+    """A compact record as scripts/records.py writes it: the steps in 10 bins, ending at the final return, or with
+    curve, its episodic-return bins (steps / len(curve) steps each); with nu (as many bins), an EE agent's; an
+    ee_ppo.py agent's flags hold its --explore-steps, --period and --duty defaults (300k, 1M, 0.25); provenance by
     default a clean tree at commit 000...; resumes by default none, and None for a record made before records.py
     noted them (no key)."""
     path = folder / env / agent / f"seed{seed}.json"
@@ -75,10 +77,11 @@ def write_record(folder: Path, env: str, agent: str, seed: int, final: float, nu
     flags = {"exp_name": agent, "seed": seed, "env": env, "episodic": True, "total_timesteps": steps,
              "num_envs": 1, "num_steps": 2000}
     if agent.startswith(("ee_", "direct_")):
-        flags["explore_steps"] = 300_000
+        flags.update(explore_steps=300_000, period=1_000_000, duty=0.25)
+    curve = curve or [None] + [final / 2] * 4 + [final] * 5
     path.write_text(json.dumps({
-        "agent": agent, "env": env, "seed": seed, "flags": flags, "bin_steps": steps // 10,
-        "curves": {"episodic_return": [None] + [final / 2] * 4 + [final] * 5, **({"nu": nu} if nu else {})},
+        "agent": agent, "env": env, "seed": seed, "flags": flags, "bin_steps": steps // len(curve),
+        "curves": {"episodic_return": curve, **({"nu": nu} if nu else {})},
         "final_return": final,
         "final_episodes": 40, "steps": steps, "wall_time_s": 60.0, "sps": 1666,
         "provenance": provenance or {"commit": "0" * 40, "dirty": False},

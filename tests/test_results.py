@@ -475,3 +475,207 @@ def test_records_of_several_commits_say_what_changed_in_the_agent_code_between_t
     assert f"From `{first}` to `{docs_only}` the agent scripts and wrappers.py are the same." in said
     assert f"From `{first}` to `{agent_change}` the agent scripts and wrappers.py change in: ee_ppo.py (+1 -0)" in said
     assert "`1234567` is not in this clone's history" in said
+
+
+# ======== The 3M-step grid (results/3m, its own page) ===================================================
+LATER_STAGES = [(1_000_000, 1_250_000), (2_000_000, 2_250_000)]  # ee_interval's, at ee_ppo.py's defaults
+
+
+def curve_3m(level: float, seed: int, spans: dict | None = None) -> list[float]:
+    """A 3M-step record's curve in records.py's 10k-step bins: level + seed (a spread of one a seed), and
+    value + seed in the bins of each (start, end] of spans."""
+    ends, curve = 10_000 * np.arange(1, 301), np.full(300, level + seed, dtype=float)
+    for (start, end), value in (spans or {}).items():
+        curve[(ends > start) & (ends <= end)] = value + seed
+    return curve.tolist()
+
+
+def write_cell_3m(store, env, agent, level, spans=None, seeds=results.SEEDS, nu=None):
+    """An agent's 3M-step records on a task in the 3M grid's store, ending at level + seed (nu: 300 bins)."""
+    for seed in seeds:
+        write_record(store / results.STORE_3M, env, agent, seed, level + seed, steps=results.STEPS_3M,
+                     provenance=MACHINE, curve=curve_3m(level, seed, spans), nu=nu)
+
+
+def records_3m(store):
+    return results.load_records(store / results.STORE_3M, results.GRIDS_3M, results.STEPS_3M)[0]
+
+
+def page(doc_path):
+    return doc_path.read_text(encoding="utf-8") if doc_path.exists() else ""
+
+
+def question(doc, heading):
+    """The text of the 3M page's question whose heading starts so, from its heading to the next."""
+    return doc.split(f"\n### {heading}")[1].split("\n### ")[0].split("\n## ")[0]
+
+
+AGAINST_GASIL = "4. The 1M finding at 3M steps: ee_imitate_only against ppo_gasil"
+
+
+DOWN = 250.0  # the return while exploring: a quarter of the level, 1000
+
+
+@pytest.mark.parametrize("case, answer, hopper", [
+    ("every seed drops in each later stage and climbs after it", "yes", "5 of 5"),
+    ("Walker2d's seeds stay down after the last stage", "no", "5 of 5"),
+    ("Hopper's seeds drop only in each stage's first 200k, back up in its last 50k", "no", "0 of 5"),
+    ("Hopper's seeds 4 and 5 do not drop", "unclear", "3 of 5"),
+    ("HalfCheetah's seed 5 is not in", "pending (14 of 15 runs)", "5 of 5"),
+])
+def test_question_1_counts_the_seeds_that_drop_in_the_later_stages_and_climb_after_them(store, case, answer, hopper):
+    stages = {stage: DOWN for stage in [(0, 250_000), *LATER_STAGES]}
+    for env in results.MAIN_TASKS:
+        spans = stages
+        if case.startswith("Walker2d") and env == "Walker2d-v5":
+            spans = {**stages, (2_000_000, 3_000_000): DOWN}
+        if case.startswith("Hopper's seeds drop only") and env == "Hopper-v5":
+            spans = {(start, end - 50_000): DOWN for start, end in LATER_STAGES}
+        seeds = results.SEEDS[:4] if case.startswith("HalfCheetah") and env == "HalfCheetah-v5" else results.SEEDS
+        write_cell_3m(store, env, "ee_interval", 1000.0, spans, seeds)
+    if case.startswith("Hopper's seeds 4"):
+        write_cell_3m(store, "Hopper-v5", "ee_interval", 1000.0, seeds=[4, 5])
+    write_cell_3m(store, "Swimmer-v5", "ee_interval", 50.0)  # never drops: shown, not in the answer
+    got, rule, evidence = results.interval_drops(records_3m(store))
+    assert got == answer
+    assert "the 50k steps before the stage starts" in rule and "at least 4 of its 5 seeds" in rule
+    assert any(line.startswith(f"- Hopper-v5: {hopper} seeds drop and climb in every later stage (1M-1.25M: ")
+               for line in evidence)
+    assert evidence[3].endswith("**does not show it** (not in the answer)")  # Swimmer, after the three tasks
+    # Seed 1 on Hopper: 1001 before the stage, 251 over its last 50k (1001 where it drops only early), 1001 after.
+    late, shown = ("1001.0", "no | no") if case.startswith("Hopper's seeds drop only") else ("251.0", "yes | yes")
+    assert f"| Hopper-v5 | 1 | 1M-1.25M | 1001.0 | {late} | 1001.0 | {shown} |" in evidence
+
+
+@pytest.mark.parametrize("interval_on_walker, answer", [
+    (1000.0, "yes"),  # ee_first_exp (1100) above every ee_interval seed
+    (1200.0, "no"),  # ee_interval above every ee_first_exp seed on Walker2d
+    (1101.0, "unclear"),  # one above, seed for seed: P = 0.32, its CI across 0.5
+])
+def test_question_2_is_the_1m_rule_of_claim_d_on_the_three_tasks_with_swimmer_shown_not_counted(
+        store, interval_on_walker, answer):
+    for env in results.MAIN_TASKS:
+        write_cell_3m(store, env, "ee_first_exp", 1100.0)
+        write_cell_3m(store, env, "ee_interval", interval_on_walker if env == "Walker2d-v5" else 1000.0)
+    write_cell_3m(store, "Swimmer-v5", "ee_first_exp", 10.0)  # far below ee_interval: not counted
+    write_cell_3m(store, "Swimmer-v5", "ee_interval", 50.0)
+    got, _, evidence = results.first_exp_at_or_above_3m(records_3m(store))
+    assert got == answer
+    assert evidence[0].startswith("- P(ee_first_exp > ee_interval) over the three tasks: ")
+    assert "| Swimmer-v5 | ee_first_exp | 0.00 [0.00, 0.00] |" in evidence
+
+
+@pytest.mark.parametrize("gasil_on_cheetah, answer", [(1200.0, "yes"), (3000.0, "no")])
+def test_question_3_is_claim_a_against_ppo_and_gasil_without_ppo_rnd(store, gasil_on_cheetah, answer):
+    for env in results.MAIN_TASKS:
+        for agent, level in [("ppo", 100.0), ("ppo_gasil", gasil_on_cheetah if env == "HalfCheetah-v5" else 1200.0),
+                             ("ee_interval", 2000.0), ("ee_first_exp", 2100.0)]:
+            write_cell_3m(store, env, agent, level)
+    got, rule, table = results.claim_a_3m(records_3m(store))
+    assert got == answer  # not pending: this grid has no ppo_rnd
+    assert "over each of ppo and ppo_gasil has a 95% CI above 0.5" in rule
+    assert table[0] == "| task | agent | P(> ppo) | P(> ppo_gasil) |"
+
+
+@pytest.mark.parametrize("at_1m, at_3m, answer", [
+    (2000.0, 2000.0, "holds"),  # above ee_first_exp (1000) at 1M and at 3M, as in the 1M grid
+    (2000.0, 500.0, "changes"),  # above it at 1M, below at 3M
+])
+def test_question_4_sets_the_3m_answer_beside_the_1m_grids_and_reads_1m_over_900k_to_1m(store, at_1m, at_3m, answer):
+    for env in results.MAIN_TASKS:
+        write_cell(store, env, "ee_imitate_only", 2000.0 + np.arange(1.0, 6.0))  # the 1M grid: beats ee_first_exp
+        write_cell(store, env, "ee_first_exp", 1000.0 + np.arange(1.0, 6.0))
+        write_cell_3m(store, env, "ee_first_exp", 1000.0)
+        # Low but in the 100k steps before 1M, so that only those bins make its answer at 1M.
+        write_cell_3m(store, env, "ee_imitate_only", at_3m, {(0, 900_000): 0.0, (900_000, 1_000_000): at_1m,
+                                                             (1_000_000, 2_700_000): 0.0})
+    one_m = results.load_records(store)[0]
+    got, rule, evidence = results.imitation_holds(records_3m(store), one_m, "ee_first_exp", "results.md")
+    assert got == answer
+    assert "2/3 of its start" in rule
+    assert evidence[0].startswith(f"- At 3M steps (final returns): **{'beats it' if at_3m > 1000 else 'falls short of it'}**")
+    assert evidence[1].startswith("- At 1M within these runs (each seed's bins over 900,000-1,000,000): **beats it**")
+    assert evidence[2].startswith("- The 1M grid ([results.md](results.md#imitation-from-the-first-step-ees-reward-or-"
+                                  "its-staged-start-ours), its final returns): **beats it**")
+    assert results.imitation_holds(records_3m(store), {}, "ee_first_exp", "results.md")[0] == \
+        "pending (the 1M grid: 0 of 30 runs)"
+    assert results.imitation_holds(records_3m(store), one_m, "ppo_gasil", "results.md")[0] == "pending (15 of 30 runs)"
+
+
+def test_with_no_3m_records_the_3m_page_says_0_of_75_and_every_answer_pending_with_its_rule(store):
+    write_cell(store, "Hopper-v5", "ppo", [100.0] * 5)
+    made, _ = make_doc(store)
+    assert made.returncode == 0, made.stderr
+    doc = page(store.parent / "docs" / "results_3m.md")
+    assert "- **Fig. 3 at 3M steps on Hopper, Walker2d and HalfCheetah**: 0 of 75 runs.\n" in doc
+    assert "- **Fig. 3 at 3M steps on Swimmer (run last, if the machine has the time)**: 0 of 25 runs.\n" in doc
+    assert ": 0 of the grid below (seeds 1-5, 3,000,000 steps, episodic reward;" in doc and "- No records yet." in doc
+    for heading, runs, rule in [("1. ", 15, "for each seed of ee_interval"), ("2. ", 30, "the 1M rule of claim (d)'s"),
+                                ("3. ", 60, "the 1M rule of claim (a)"), ("4. ", 30, "the 1M question's rule"),
+                                (AGAINST_GASIL, 30, "the 1M question's rule")]:
+        text = question(doc, heading)
+        assert f"Answer: **pending (0 of {runs} runs)**." in text and f"Rule: {rule}" in text, text
+    assert doc.endswith("## Fig. 3 at 3M steps: the five agents, both schedules' exploration stages shaded\n\n"
+                        "No runs yet.\n")
+    assert all("3M steps" in line for line in doc.splitlines() if line.startswith("#"))
+    assert "No runs of ee_interval yet." in question(doc, "1. ")
+    assert not (store.parent / "docs" / "results" / "fig3_3m.png").exists()
+
+
+def test_the_3m_records_stay_on_their_own_page_and_the_1m_records_on_theirs(store):
+    for env in results.MAIN_TASKS:
+        for agent, level in [("ppo", 100.0), ("ppo_gasil", 1200.0), ("ee_interval", 2000.0), ("ee_first_exp", 2100.0),
+                             ("ee_imitate_only", 2200.0)]:
+            write_cell(store, env, agent, level + np.arange(1.0, 6.0))  # the 1M grid's
+    made, _ = make_doc(store)
+    assert made.returncode == 0, made.stderr
+    alone = page(store.parent / "docs" / "results.md")
+    stages = {stage: DOWN for stage in [(0, 250_000), *LATER_STAGES]}
+    exploring = [float(any(start < end <= stop for start, stop in stages)) for end in 10_000 * np.arange(1, 301)]
+    for env in results.MAIN_TASKS:
+        for agent, level in [("ppo", 10.0), ("ppo_gasil", 1200.0), ("ee_interval", 3000.0), ("ee_first_exp", 3100.0),
+                             ("ee_imitate_only", 30.0)]:
+            interval = agent == "ee_interval"
+            write_cell_3m(store, env, agent, level, stages if interval else None, nu=exploring if interval else None)
+    # A 3M run in the 1M store, and a 1M run in the 3M store, each of a cell of the other's grid: both left out.
+    write_record(store, "Swimmer-v5", "ppo", 1, 1.0, steps=results.STEPS_3M)
+    write_record(store / results.STORE_3M, "Swimmer-v5", "ppo", 1, 1.0, steps=results.STEPS)
+    made, _ = make_doc(store)
+    assert made.returncode == 0, made.stderr
+    assert page(store.parent / "docs" / "results.md") == alone.replace("and 0 others left out", "and 1 others left out")
+    assert "[results_3m.md](results_3m.md)" in alone
+    doc = page(store.parent / "docs" / "results_3m.md")
+    assert ": 75 of the grid below (seeds 1-5, 3,000,000 steps, episodic reward;" in doc and "and 1 others left out" in doc
+    assert "- **Fig. 3 at 3M steps on Hopper, Walker2d and HalfCheetah**: 75 of 75 runs, complete." in doc
+    assert "Answer: **yes**." in question(doc, 1) and "Answer: **yes**." in question(doc, 2)
+    assert "Answer: **yes**." in question(doc, 3)
+    # ee_imitate_only falls short of both at 3M, where it beat them in the 1M grid
+    for heading in ("4. ", AGAINST_GASIL):
+        text = question(doc, heading)
+        assert "Answer: **changes**." in text and "- At 3M steps (final returns): **falls short of it**" in text
+    figure = store.parent / "docs" / "results" / "fig3_3m"
+    assert figure.with_suffix(".png").read_bytes()[:4] == b"\x89PNG"
+    assert "![Fig. 3 at 3M steps](results/fig3_3m.png)" in doc and figure.with_suffix(".md").read_text() in doc
+    assert "| Hopper-v5 | ee_interval | 5 | 3003.0 ± 1.6 |" in doc  # its 3M final returns, not the 1M grid's
+    assert "- Hopper-v5 ee_interval: all 5 seeds: ↓260k ↑1.01M ↓1.26M ↑2.01M ↓2.26M" in doc  # its stages, from nu
+    assert "- **Fig. 3 at 3M steps on Swimmer (run last, if the machine has the time)**: 0 of 25 runs." in doc
+    assert all("3M steps" in line for line in doc.splitlines() if line.startswith("#"))
+
+
+def test_the_3m_plan_runs_the_3m_grid_once_claim_d_first_swimmer_last_to_its_own_store(tmp_path):
+    plan = REPO / "scripts" / "campaign_3m.plan"
+    header = " ".join(line.lstrip("# ").rstrip("\\ ") for line in plan.read_text().splitlines()[3:5])
+    assert header == ('scripts/sweep.sh --plan scripts/campaign_3m.plan --seeds "1 2 3 4 5" --seeds-per-process 5 '
+                      f"--workers 2 --results results/{results.STORE_3M} --out ~/campaign/grid3m -- "
+                      f"--total-timesteps {results.STEPS_3M}")
+    dry_run = subprocess.run(["bash", str(REPO / "scripts" / "sweep.sh"), "--plan", str(plan), "--seeds", "1 2 3 4 5",
+                              "--seeds-per-process", "5", "--out", str(tmp_path), "--dry-run", "--",
+                              "--total-timesteps", str(results.STEPS_3M)], capture_output=True, text=True, timeout=60)
+    assert dry_run.returncode == 0, dry_run.stderr
+    lines = dry_run.stdout.splitlines()
+    planned = [(line.split(" --env ")[1].split()[0], line.split(" --exp-name ")[1].split()[0]) for line in lines]
+    cells = [(env, agent) for grid in results.GRIDS_3M.values() for env in grid.tasks for agent in grid.agents]
+    assert len(planned) == len(set(planned)) == 20 and set(planned) == set(cells)
+    assert {agent for _, agent in planned[:6]} == {"ee_interval", "ee_first_exp"}
+    assert [agent for _, agent in planned[12:15]] == ["ppo"] * 3 and {env for env, _ in planned[15:]} == {"Swimmer-v5"}
+    assert all(line.endswith(f" --total-timesteps {results.STEPS_3M}") for line in lines)
