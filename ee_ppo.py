@@ -11,7 +11,7 @@ ppo_rnd.py). nu is set by --schedule (Sec. 4):
                first d*T steps of each period, 0 for the rest (Fig. 1);
   - first_exp: nu = 1 for the first --explore-steps (3e5) steps, then 0 (Fig. 2);
   - adaptive:  not in the paper (its future work, Sec. 6): each seed switches stage when the current
-               stage's signal stalls for --stall-window steps (see AdaptiveNu);
+               stage's signal stalls for --stall-window steps (see NuSchedule);
   - direct:    the Sec. 5.4 ablation, no stages: r = alpha*r_im + (1 - alpha)*r_ext + beta*r_exp.
 In the exploration stage (nu = 1) imitation has no effect at all; in the self-imitation stage (nu = 0)
 the reward is r_im alone. The buffer is ranked by the external return only (Sec. 4). --explore-mode
@@ -674,20 +674,20 @@ def scale_imitation(raw_r_im: np.ndarray, imitation_scalers: list[ReturnScaler],
 
 
 # ======== EE: the schedule of nu and the reward of Eq. (7) (Sec. 4) ===============================
-def scheduled_nu(step: int, schedule: str, period: int, duty: float, explore_steps: int) -> float:
-    """nu of Eq. (7) for the transition with this global step index (0 for a run's first transition)."""
-    if schedule == "interval":  # square wave (Fig. 1): explore for the first duty * period of each period
-        return 1.0 if step % period < duty * period else 0.0
-    if schedule == "first_exp":  # Fig. 2: explore, then imitate for the rest of the run
-        return 1.0 if step < explore_steps else 0.0
-    return 0.0  # not read: direct has no stages (direct_reward), and adaptive's nu is AdaptiveNu's
+class NuSchedule:
+    """nu of Eq. (7) for each seed and transition, as --schedule sets it (Sec. 4): the loop asks it once per
+    rollout (nu_for_rollout), and, after the rollout, lets it learn from what the rollout brought (update).
 
+      - interval:  a square wave (Fig. 1): nu = 1 for the first duty * period steps of each period;
+      - first_exp: nu = 1 for the first explore_steps steps, then 0 (Fig. 2);
+      - direct:    no stages (direct_reward mixes every term): nu is 0, which is not read but says that
+                   r_im is in use;
+      - adaptive:  nu decided online for each seed, from signals the agent already has (below).
+    The open-loop schedules give each transition nu at the global step index it was taken at (0 for a
+    run's first), so a stage can change inside a rollout; adaptive's nu is constant within one.
 
-class AdaptiveNu:
-    """nu of Eq. (7) decided online for each seed, from signals the agent already has (--schedule adaptive).
-
-    Each stage lasts while its own signal keeps rising, and hands over to the other stage once that
-    signal has not risen for --stall-window steps:
+    Adaptive: each stage lasts while its own signal keeps rising, and hands over to the other stage once
+    that signal has not risen for --stall-window steps:
       - exploration (nu = 1) is for finding better episodes, so its signal is the best external return in
         the top-k buffer: while exploring keeps raising it, exploration pays; once it stalls, the buffer
         holds the best the agent can find for now, and self-imitation takes over;
@@ -705,21 +705,41 @@ class AdaptiveNu:
     rollout's episodes, so nu is constant within a rollout.
     """
 
-    def __init__(self, num_seeds: int, stall_window: int):
+    def __init__(self, kind: str, num_seeds: int, period: int, duty: float, explore_steps: int, stall_window: int):
+        self.kind, self.period, self.duty, self.explore_steps = kind, period, duty, explore_steps
         self.stall_window = stall_window
-        self.nu = np.ones(num_seeds)
+        self.nu = np.ones(num_seeds)  # adaptive: each seed's stage; every run starts exploring
         self.best = np.full(num_seeds, -np.inf)  # the current stage's signal at its highest so far
         self.last_rise = np.zeros(num_seeds, dtype=np.int64)  # the step at which that was reached
         self.recent_returns = [deque(maxlen=10) for _ in range(num_seeds)]
 
+    def at(self, step: int) -> float:
+        """The open-loop schedules' nu for the transition with this global step index."""
+        if self.kind == "interval":  # square wave (Fig. 1): explore for the first duty * period of each period
+            return 1.0 if step % self.period < self.duty * self.period else 0.0
+        if self.kind == "first_exp":  # Fig. 2: explore, then imitate for the rest of the run
+            return 1.0 if step < self.explore_steps else 0.0
+        return 0.0  # direct has no stages (direct_reward)
+
+    def nu_for_rollout(self, global_step: int, num_steps: int, num_envs: int) -> np.ndarray:
+        """nu of each transition of the rollout that starts after global_step steps, (steps, S, envs)."""
+        shape = (num_steps, len(self.nu), num_envs)
+        if self.kind == "adaptive":
+            return np.broadcast_to(self.nu[:, None], shape).copy()
+        steps = np.array([self.at(global_step + step * num_envs) for step in range(num_steps)])
+        return np.broadcast_to(steps[:, None, None], shape).copy()
+
     def signal(self, k: int, buffer_returns: list[float]) -> float:
+        """Adaptive: what seed k's current stage is judged by."""
         if self.nu[k] == 1.0:
             return max(buffer_returns, default=-np.inf)
         return float(np.mean(self.recent_returns[k])) if self.recent_returns[k] else -np.inf
 
     def update(self, global_step: int, buffer_returns: list[list[float]], episode_returns: list[list[float]]) -> list[int]:
         """Take in one rollout (each seed's buffer returns and the returns of its episodes that ended) and
-        return the seeds that switch stage for the next rollout."""
+        return the seeds that switch stage for the next rollout: adaptive only, the others do not learn."""
+        if self.kind != "adaptive":
+            return []
         switched = []
         for k, (held, ended) in enumerate(zip(buffer_returns, episode_returns)):
             self.recent_returns[k].extend(ended)
@@ -733,6 +753,7 @@ class AdaptiveNu:
         return switched
 
     def state_dict(self, k: int) -> dict:
+        """Seed k's adaptive state (the open-loop schedules have none: nu follows from the step)."""
         return {"nu": float(self.nu[k]), "best": float(self.best[k]), "last_rise": int(self.last_rise[k]),
                 "recent_returns": list(self.recent_returns[k])}
 
@@ -740,13 +761,6 @@ class AdaptiveNu:
         for k, state in enumerate(states):
             self.nu[k], self.best[k], self.last_rise[k] = state["nu"], state["best"], state["last_rise"]
             self.recent_returns[k].extend(state["recent_returns"])
-
-
-def stage_message(nu: float, explore_mode: str) -> str:
-    """What a stage rewards, for the console."""
-    explored = {"rnd": "r_ext + r_exp (RND)", "none": "r_ext alone", "random": "r_ext, uniformly random actions"}
-    return (f"exploration stage (nu = 1): reward {explored[explore_mode]}" if nu == 1.0
-            else "self-imitation stage (nu = 0): reward r_im = -log D(s, a)")
 
 
 def interpolated_reward(r_ext: np.ndarray, r_exp: np.ndarray, r_im: np.ndarray, nu: np.ndarray, explore_mode: str,
@@ -798,7 +812,7 @@ def main() -> None:
     disc_params, disc_grad = flatten_parameters(disc)
     disc_optimizer = torch.optim.Adam(disc_params, lr=args.disc_lr, fused=True)
     buffers = [TopKBuffer(args.buffer_size) for _ in seeds]
-    adaptive = AdaptiveNu(num_seeds, args.stall_window) if args.schedule == "adaptive" else None
+    nu_schedule = NuSchedule(args.schedule, num_seeds, args.period, args.duty, args.explore_steps, args.stall_window)
     unfinished = [[[] for _ in range(num_envs)] for _ in seeds]  # per seed and env, the pieces of its open episode
 
     # Observation normalisation (CleanRL's NormalizeObservation + clip to [-10, 10]). MuJoCo state
@@ -831,8 +845,6 @@ def main() -> None:
     episode_return_buf = np.zeros(rollout_shape)  # R = sum r_ext, at each episode's last step
     # s' of each step, unnormalised, for the bonus: at an episode's end its last observation, not the reset one.
     next_raw_obs_buf = np.zeros((*rollout_shape, obs_dim))
-    nu_buf = np.zeros(rollout_shape)  # nu of Eq. (7) for each transition
-    policy_acted_buf = np.ones(rollout_shape, dtype=bool)  # False: a random-mode action
 
     global_step, first_iteration = 0, 1
     if checkpoints:  # everything but the envs, which start fresh episodes (the open ones are dropped)
@@ -843,8 +855,7 @@ def main() -> None:
             restore_gasil(checkpoints, disc, disc_optimizer, disc_params, buffers)
             for scaler, checkpoint in zip(imitation_scalers, checkpoints):
                 scaler.return_rms.load_state_dicts([checkpoint["imitation_rms"]])
-            if adaptive:
-                adaptive.load_state_dicts([checkpoint["adaptive_nu"] for checkpoint in checkpoints])
+            restore_nu(checkpoints, nu_schedule)
         global_step, first_iteration = checkpoints[0]["global_step"], checkpoints[0]["iteration"] + 1
         print(f"resuming {' '.join(run_dirs)} at step {global_step}", flush=True)
 
@@ -859,16 +870,13 @@ def main() -> None:
     obs_rms.update(raw_obs)
     next_obs = normalize(raw_obs)
 
-    nu_at = partial(scheduled_nu, schedule=args.schedule, period=args.period, duty=args.duty,
-                    explore_steps=args.explore_steps)
-    stage = None
-    if adaptive:
-        for seed, nu in zip(seeds, adaptive.nu):
-            print(f"step {global_step}: seed {seed}: {stage_message(nu, args.explore_mode)}", flush=True)
+    nu_buf = None
     for iteration in range(first_iteration, num_iterations + 1):
-        if args.schedule in ("interval", "first_exp") and nu_at(global_step) != stage:  # say what this stage rewards
-            stage = nu_at(global_step)
-            print(f"step {global_step}: {stage_message(stage, args.explore_mode)}", flush=True)
+        # nu of Eq. (7) for each transition of this rollout (see NuSchedule), and where it has random mode's
+        # uniformly random actions ("random exp", Fig. 4) instead of the policy's
+        previous_nu, nu_buf = nu_buf, nu_schedule.nu_for_rollout(global_step, args.num_steps, num_envs)
+        policy_acts = (args.explore_mode != "random") | (nu_buf != 1.0)
+        announce_stage(nu_schedule, nu_buf, previous_nu, seeds, global_step, args.explore_mode)
         if args.anneal_lr:
             optimizer.param_groups[0]["lr"] = (1.0 - (iteration - 1.0) / num_iterations) * args.learning_rate
         actor = agent.numpy_actor()
@@ -876,14 +884,11 @@ def main() -> None:
 
         # The rollout
         for step in range(args.num_steps):
-            # nu of each seed's transition: adaptive's per seed, or the schedule's at the steps taken before it
-            nu_buf[step] = adaptive.nu[:, None] if adaptive else nu_at(global_step)
             global_step += num_envs
             obs_buf[step] = next_obs
             raw_obs_buf[step] = raw_obs
             action = sample_action(actor, next_obs, rngs)
-            policy_acted_buf[step] = (args.explore_mode != "random") | (nu_buf[step] != 1.0)
-            for k in np.flatnonzero(~policy_acted_buf[step, :, 0]):  # "random exp" (Fig. 4): uniform actions while exploring
+            for k in np.flatnonzero(~policy_acts[step, :, 0]):
                 action[k] = rngs[k].uniform(act_low, act_high, (num_envs, act_dim))
             actions_buf[step] = action  # stored unclipped: the log-prob is of what the policy sampled
             env_actions_buf[step] = np.clip(action, act_low, act_high)
@@ -921,23 +926,15 @@ def main() -> None:
         # trains (in both stages, so that it tracks the current policy), then it gives the bonus.
         was_empty = [not buffer.episodes for buffer in buffers]
         fill_buffers(buffers, unfinished, raw_obs_buf, env_actions_buf, dones_buf, episode_return_buf)
-        for k, (seed, buffer, empty_before) in enumerate(zip(seeds, buffers, was_empty)):
-            if not buffer.episodes and iteration == 1:
-                print(f"seed {seed}: buffer empty: no imitation bonus and no discriminator training until an episode ends")
-            elif buffer.episodes and empty_before:
-                in_use = args.schedule == "direct" or nu_buf[-1, k, 0] == 0.0
-                print(f"step {global_step}: seed {seed}'s buffer holds its first episode; D trains on it"
-                      + ("; imitation bonus on" if in_use else ", but r_im is not used in the exploration stage"))
+        announce_buffers(seeds, buffers, was_empty, iteration, global_step, imitating=nu_buf[-1, :, 0] == 0.0)
         raw_r_im, disc_figures = imitation_bonuses(disc, disc_optimizer, disc_params, disc_grad, buffers, raw_obs_buf,
                                                    env_actions_buf, normalize, args.disc_epochs,
                                                    args.disc_num_minibatches, generators)
         r_im = scale_imitation(raw_r_im, imitation_scalers, buffers, terminations_buf)
-        if adaptive:  # the next rollout's nu, from what this one brought (see AdaptiveNu)
-            ended = [episode_return_buf[:, k][dones_buf[:, k]].tolist() for k in range(num_seeds)]
-            for k in adaptive.update(global_step, [buffer.returns for buffer in buffers], ended):
-                stalled = "the buffer's best return" if adaptive.nu[k] == 0.0 else "the policy's recent return"
-                print(f"step {global_step}: seed {seeds[k]}: {stalled} has not risen for {args.stall_window} steps: "
-                      f"{stage_message(adaptive.nu[k], args.explore_mode)}", flush=True)
+        # What this rollout brought, for the next rollout's nu (adaptive only: see NuSchedule)
+        ended = [episode_return_buf[:, k][dones_buf[:, k]].tolist() for k in range(num_seeds)]
+        switched = nu_schedule.update(global_step, [buffer.returns for buffer in buffers], ended)
+        announce_switches(nu_schedule, switched, seeds, global_step, args.explore_mode)
 
         # The reward: Eq. (7) (or Sec. 5.4's direct mix) of r_ext, r_exp and r_im, each divided by the running
         # std of its own discounted return, so that the terms it adds have one scale
@@ -973,7 +970,7 @@ def main() -> None:
 
         # The PPO update trains only on the transitions the policy chose (random mode's random actions are
         # left out: see the module docstring); the stage, and so this set, is the same for every seed.
-        trained_idx = torch.from_numpy(np.flatnonzero(policy_acted_buf[:, 0].reshape(-1)))
+        trained_idx = torch.from_numpy(np.flatnonzero(policy_acts[:, 0].reshape(-1)))
         minibatch_size = len(trained_idx) // args.num_minibatches
         num_epochs = args.update_epochs if minibatch_size else 0  # none if every action was random
 
@@ -1050,15 +1047,7 @@ def main() -> None:
         log_ppo_update(writers, global_step, optimizer.param_groups[0]["lr"], logged, clipped_fraction, epochs_done,
                        returns, values, sps)
         log_rnd(writers, global_step, raw_r_exp, r_exp, rnd_loss)
-        if args.schedule != "direct":  # direct has no stages
-            for seed_index, writer in enumerate(writers):  # the rollout's fraction of exploration
-                writer.add_scalar("charts/nu", nu_buf[:, seed_index].mean(), global_step)
-        if adaptive:  # what it switches on: the stage's signal, and how long since it last rose
-            for k, writer in enumerate(writers):
-                signal_value = adaptive.signal(k, buffers[k].returns)
-                if np.isfinite(signal_value):
-                    writer.add_scalar("charts/nu_signal", signal_value, global_step)
-                writer.add_scalar("charts/nu_steps_since_rise", global_step - adaptive.last_rise[k], global_step)
+        log_nu(writers, global_step, nu_schedule, nu_buf, buffers)
         log_gasil(writers, global_step, buffers, disc_figures, raw_r_im)
         for writer in writers:
             writer.flush()  # an interrupted run keeps every finished iteration's curve
@@ -1070,7 +1059,7 @@ def main() -> None:
                 "exploration_rms": exploration_scaler.return_rms.state_dict(k),
                 **gasil_state(k, disc, disc_optimizer, disc_params, buffers[k]),
                 "imitation_rms": imitation_scalers[k].return_rms.state_dict(0),
-                **({"adaptive_nu": adaptive.state_dict(k)} if adaptive else {})}
+                **nu_state(k, nu_schedule)}
                 for k in range(num_seeds)])
         if time.time() - last_print >= 10 or iteration in (1, num_iterations):
             last_print = time.time()
@@ -1305,6 +1294,61 @@ def log_gasil(writers: list[SummaryWriter], global_step: int, buffers: list[TopK
         writer.add_scalar("charts/imitation_reward", raw_r_im[:, seed_index].mean(), global_step)
 
 
+def log_nu(writers: list[SummaryWriter], global_step: int, nu_schedule: NuSchedule, nu: np.ndarray,
+           buffers: list[TopKBuffer]) -> None:
+    """The rollout's fraction of exploration (direct has no stages); adaptive's, what it switches on: the
+    stage's signal, and how long since it last rose."""
+    if nu_schedule.kind == "direct":
+        return
+    for k, writer in enumerate(writers):
+        writer.add_scalar("charts/nu", nu[:, k].mean(), global_step)
+        if nu_schedule.kind == "adaptive":
+            signal_value = nu_schedule.signal(k, buffers[k].returns)
+            if np.isfinite(signal_value):
+                writer.add_scalar("charts/nu_signal", signal_value, global_step)
+            writer.add_scalar("charts/nu_steps_since_rise", global_step - nu_schedule.last_rise[k], global_step)
+
+
+def stage_message(nu: float, explore_mode: str) -> str:
+    """What a stage rewards, for the console."""
+    explored = {"rnd": "r_ext + r_exp (RND)", "none": "r_ext alone", "random": "r_ext, uniformly random actions"}
+    return (f"exploration stage (nu = 1): reward {explored[explore_mode]}" if nu == 1.0
+            else "self-imitation stage (nu = 0): reward r_im = -log D(s, a)")
+
+
+def announce_stage(nu_schedule: NuSchedule, nu: np.ndarray, previous_nu: np.ndarray | None, seeds: list[int],
+                   global_step: int, explore_mode: str) -> None:
+    """Say what the stage rewards at a rollout's start: adaptive's stage of each seed when the process starts
+    (announce_switches says its switches); an open-loop schedule's when it starts, and when its stage at a
+    rollout's start differs from the one at the previous rollout's start; direct has no stages."""
+    if nu_schedule.kind == "adaptive" and previous_nu is None:
+        for seed, seed_nu in zip(seeds, nu[0, :, 0]):
+            print(f"step {global_step}: seed {seed}: {stage_message(seed_nu, explore_mode)}", flush=True)
+    elif nu_schedule.kind in ("interval", "first_exp") and (previous_nu is None or nu[0, 0, 0] != previous_nu[0, 0, 0]):
+        print(f"step {global_step}: {stage_message(nu[0, 0, 0], explore_mode)}", flush=True)
+
+
+def announce_switches(nu_schedule: NuSchedule, switched: list[int], seeds: list[int], global_step: int,
+                      explore_mode: str) -> None:
+    """Say each adaptive switch, with its reason."""
+    for k in switched:
+        stalled = "the buffer's best return" if nu_schedule.nu[k] == 0.0 else "the policy's recent return"
+        print(f"step {global_step}: seed {seeds[k]}: {stalled} has not risen for {nu_schedule.stall_window} steps: "
+              f"{stage_message(nu_schedule.nu[k], explore_mode)}", flush=True)
+
+
+def announce_buffers(seeds: list[int], buffers: list[TopKBuffer], was_empty: list[bool], iteration: int,
+                     global_step: int, imitating: np.ndarray) -> None:
+    """Say when a seed's buffer is still empty after the first rollout, and when it takes its first episode
+    (and whether its r_im is in use: imitating[k], seed k's stage at the rollout's end)."""
+    for seed, buffer, empty_before, in_use in zip(seeds, buffers, was_empty, imitating):
+        if not buffer.episodes and iteration == 1:
+            print(f"seed {seed}: buffer empty: no imitation bonus and no discriminator training until an episode ends")
+        elif buffer.episodes and empty_before:
+            print(f"step {global_step}: seed {seed}'s buffer holds its first episode; D trains on it"
+                  + ("; imitation bonus on" if in_use else ", but r_im is not used in the exploration stage"))
+
+
 def print_progress(global_step: int, total_timesteps: int, recent_returns: list[deque], sps: int) -> None:
     mean_return = " ".join(f"{np.mean(r):9.1f}" if r else "      n/a" for r in recent_returns)
     eta = (total_timesteps - global_step) / max(sps, 1)
@@ -1403,6 +1447,16 @@ def restore_rnd(checkpoints: list[dict], rnd_predictor: SeedMLP, rnd_target: See
     rnd_target.load_state_dict(stacked_rows([checkpoint["rnd_target"] for checkpoint in checkpoints]))
     restore_optimizer(rnd_optimizer, rnd_params, [checkpoint["rnd_optimizer"] for checkpoint in checkpoints])
     rnd_obs_rms.load_state_dicts([checkpoint["rnd_obs_rms"] for checkpoint in checkpoints])
+
+
+def nu_state(k: int, nu_schedule: NuSchedule) -> dict:
+    """Seed k's adaptive nu, which a resumed run goes on from; the open-loop schedules' follows from the step."""
+    return {"adaptive_nu": nu_schedule.state_dict(k)} if nu_schedule.kind == "adaptive" else {}
+
+
+def restore_nu(checkpoints: list[dict], nu_schedule: NuSchedule) -> None:
+    if nu_schedule.kind == "adaptive":
+        nu_schedule.load_state_dicts([checkpoint["adaptive_nu"] for checkpoint in checkpoints])
 
 
 def gasil_state(k: int, disc: Discriminator, disc_optimizer: torch.optim.Optimizer, disc_params: list[nn.Parameter],

@@ -23,8 +23,8 @@ BELONGS = {
     **dict.fromkeys(("TopKBuffer", "finished_episodes", "fill_buffers", "Discriminator", "imitation_bonus",
                      "train_discriminator", "imitation_bonuses", "scale_imitation", "gasil_state", "restore_gasil",
                      "log_gasil"), GASIL),
-    **dict.fromkeys(("scheduled_nu", "AdaptiveNu", "stage_message", "interpolated_reward", "direct_reward"),
-                    ("ee_ppo.py",)),
+    **dict.fromkeys(("NuSchedule", "stage_message", "interpolated_reward", "direct_reward", "log_nu", "announce_stage",
+                     "announce_switches", "announce_buffers", "nu_state", "restore_nu"), ("ee_ppo.py",)),
 }
 SHARED_REGIONS = {"values and advantages": SCRIPTS, "ppo update": SCRIPTS}
 REGION = re.compile(r"^[ ]*# --- (?P<name>[^\n]+) ---\n(?P<body>.*?)^[ ]*# ---\n", re.M | re.S)

@@ -48,8 +48,9 @@ def test_every_code_reference_on_a_page_names_a_function_or_class_that_exists(pa
 def test_the_implementation_page_maps_the_papers_pieces():
     text = (REPO / "docs" / "implementation.md").read_text(encoding="utf-8")
     named = {name for _, name in REFERENCE.findall(text)}
-    for piece in ("EpisodicReward", "train_discriminator", "imitation_bonus", "interpolated_reward", "scheduled_nu",
-                  "direct_reward", "AdaptiveNu", "rnd_bonus", "train_predictor", "TopKBuffer", "ReturnScaler"):
+    for piece in ("EpisodicReward", "train_discriminator", "imitation_bonus", "interpolated_reward", "NuSchedule.at",
+                  "direct_reward", "NuSchedule", "NuSchedule.update", "rnd_bonus", "train_predictor", "TopKBuffer",
+                  "ReturnScaler"):
         assert piece in named, piece
 
 

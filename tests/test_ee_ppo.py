@@ -13,7 +13,7 @@ EE_TAGS = RND_TAGS | GASIL_TAGS | {"charts/nu"}
 
 
 def nu(step: int, schedule: str, period: int = 1_000_000, duty: float = 0.25, explore_steps: int = 300_000) -> float:
-    return ee_ppo.scheduled_nu(step, schedule, period, duty, explore_steps)
+    return ee_ppo.NuSchedule(schedule, 1, period, duty, explore_steps, stall_window=100_000).at(step)
 
 
 @pytest.mark.parametrize("step, expected", [(0, 1), (249_999, 1), (250_000, 0), (999_999, 0), (1_000_000, 1),
@@ -142,9 +142,13 @@ def test_the_console_says_what_each_stage_rewards(tmp_path, monkeypatch, capsys)
     assert "step 1024: self-imitation stage (nu = 0): reward r_im = -log D(s, a)" in out
 
 
+def adaptive_schedule(stall_window=100):
+    return ee_ppo.NuSchedule("adaptive", 1, period=1_000_000, duty=0.25, explore_steps=300_000, stall_window=stall_window)
+
+
 def adaptive_run(updates, stall_window=100):
-    """Feed AdaptiveNu one seed's (step, buffer returns, ended episode returns) per rollout; nu after each."""
-    schedule = ee_ppo.AdaptiveNu(1, stall_window)
+    """Feed the adaptive NuSchedule one seed's (step, buffer returns, ended episode returns) per rollout; nu after each."""
+    schedule = adaptive_schedule(stall_window)
     return schedule, feed(schedule, updates)
 
 
@@ -152,7 +156,7 @@ def feed(schedule, updates):
     nus = []
     for step, held, ended in updates:
         schedule.update(step, [held], [ended])
-        nus.append(schedule.nu[0])
+        nus.append(schedule.nu_for_rollout(step, 1, 1)[0, 0, 0])
     return nus
 
 
@@ -187,7 +191,7 @@ def test_adaptive_state_round_trips_and_gives_the_same_decisions():
     updates = [(10 * i, [float(min(i, 5))], [float(i % 7)]) for i in range(1, 80)]
     whole, whole_nus = adaptive_run(updates)
     first, _ = adaptive_run(updates[:33])
-    resumed = ee_ppo.AdaptiveNu(1, 100)
+    resumed = adaptive_schedule()
     resumed.load_state_dicts([first.state_dict(0)])
     assert feed(resumed, updates[33:]) == whole_nus[33:] and 0.0 in whole_nus and whole_nus.count(1.0) > 1
 
