@@ -17,9 +17,10 @@ dense task, and the reward-scaling statistics take in a rollout at a time.
 
 Seeds side by side (``--num-seeds S``): one process trains seeds seed, seed+1, ..., seed+S-1 as
 independent agents. Every tensor of the agent has a leading seed axis: the networks' weights are
-(S, out, in) and run as batched matmuls, the rollout buffers are (steps, S, envs, ...), and the
-statistics, the optimiser state, the gradient-norm clip, the advantage normalisation, the target-KL
-stop and the RNG streams are per seed. A 1-seed run is the same code with S = 1. Seed k has its own
+(S, out, in) and run as batched matmuls, the envs hand (S, envs, ...) arrays (wrappers.SeedEnvs), the
+rollout buffers are (S, steps, envs, ...), so that seed k's batch is row k, and the statistics, the
+optimiser state, the gradient-norm clip, the advantage normalisation, the target-KL stop and the RNG
+streams are per seed. A 1-seed run is the same code with S = 1. Seed k has its own
 envs, its own run directory and checkpoint, and writes what a 1-seed run of that seed writes: the
 update is bound by per-op overhead, not arithmetic, so S seeds cost far less than S processes.
 
@@ -54,7 +55,7 @@ import torch.nn as nn
 import tyro
 from torch.utils.tensorboard import SummaryWriter
 
-from wrappers import EnvpoolVectorEnv, EpisodicReward
+from wrappers import EnvpoolVectorEnv, EpisodicReward, SeedEnvs
 
 
 @dataclass
@@ -146,24 +147,25 @@ def make_env(env_id: str, episodic: bool, video_dir: str | None = None):
     return thunk
 
 
-def make_envs(env_id: str, episodic: bool, num_envs: int, video_dirs: dict[int, str], backend: str):
-    """All the seeds' envs in one vector env: env j of seed k is env k * (envs per seed) + j; env i
-    records videos into video_dirs[i], where given (Gymnasium's backend only).
+def make_envs(env_id: str, episodic: bool, num_seeds: int, num_envs: int, video_dirs: list[str], backend: str) -> SeedEnvs:
+    """All the seeds' envs in one vector env, handing (seeds, envs, ...) arrays (wrappers.SeedEnvs); seed
+    k's first env records videos into video_dirs[k], where given (Gymnasium's backend only).
 
     SAME_STEP autoreset: the step that ends an episode already returns the next episode's first
-    observation (the last one is in infos["final_obs"]), so no dummy cross-episode transition exists.
+    observation (the last one is in infos["last_obs"]), so no dummy cross-episode transition exists.
     envpool's backend gives the same (see wrappers.EnvpoolVectorEnv).
     """
+    video_dir = dict(zip(range(0, num_seeds * num_envs, num_envs), video_dirs))
     try:
         if backend == "envpool":
-            envs = EnvpoolVectorEnv(env_id, episodic, num_envs)
+            envs = EnvpoolVectorEnv(env_id, episodic, num_seeds * num_envs)
         else:
-            envs = gym.vector.SyncVectorEnv([make_env(env_id, episodic, video_dirs.get(i)) for i in range(num_envs)],
+            envs = gym.vector.SyncVectorEnv([make_env(env_id, episodic, video_dir.get(i)) for i in range(num_seeds * num_envs)],
                                             autoreset_mode=gym.vector.AutoresetMode.SAME_STEP, copy=False)
     except gym.error.Error as error:  # e.g. a registered task whose dependencies are not installed
         sys.exit(f"error: --env {env_id} cannot be made: {str(error).splitlines()[0]}")
     check_spaces(envs, env_id)
-    return envs
+    return SeedEnvs(envs, num_seeds, num_envs)
 
 
 # ======== The PPO core (the same words in every agent script) =====================================
@@ -231,14 +233,14 @@ class ReturnScaler:
         self.gamma = gamma
 
     def __call__(self, rewards: np.ndarray, terminations: np.ndarray) -> np.ndarray:
-        """Scale a (steps, S, envs) rollout of rewards, each seed by its own statistics; terminations[t]
+        """Scale a (S, steps, envs) rollout of rewards, each seed by its own statistics; terminations[:, t]
         marks a terminal step t (not a truncation)."""
         sums = np.zeros_like(rewards)
-        for step in range(len(rewards)):
-            self.discounted_sum = self.discounted_sum * self.gamma * (1 - terminations[step]) + rewards[step]
-            sums[step] = self.discounted_sum
-        self.return_rms.update(sums.transpose(1, 0, 2).reshape(sums.shape[1], -1))
-        return rewards / np.sqrt(self.return_rms.var + 1e-8)[:, None]
+        for step in range(rewards.shape[1]):
+            self.discounted_sum = self.discounted_sum * self.gamma * (1 - terminations[:, step]) + rewards[:, step]
+            sums[:, step] = self.discounted_sum
+        self.return_rms.update(sums.reshape(len(sums), -1))
+        return rewards / np.sqrt(self.return_rms.var + 1e-8)[:, None, None]
 
 
 def layer_init(layer: nn.Linear, generator: torch.Generator, std: float = np.sqrt(2), bias_const: float = 0.0) -> nn.Linear:
@@ -361,11 +363,6 @@ def sample_action(actor: list[np.ndarray], obs: np.ndarray, rngs: list[np.random
     return mean + np.exp(actor[-1]) * noise
 
 
-def seed_major(rollout: np.ndarray) -> np.ndarray:
-    """A (steps, S, envs, ...) rollout as (S, steps * envs, ...): each seed's batch, in time order."""
-    return np.ascontiguousarray(np.swapaxes(rollout, 0, 1).reshape(rollout.shape[1], -1, *rollout.shape[3:]))
-
-
 def truncation_bootstraps(terminations: np.ndarray, truncations: np.ndarray, episodic: bool) -> np.ndarray:
     """Which finished episodes bootstrap their value target from V(last observation).
 
@@ -382,21 +379,30 @@ def truncation_bootstraps(terminations: np.ndarray, truncations: np.ndarray, epi
 
 def compute_advantages(rewards: np.ndarray, values: np.ndarray, next_value: np.ndarray, dones: np.ndarray,
                        gamma: float, gae_lambda: float) -> np.ndarray:
-    """Generalised advantage estimation (Schulman et al. 2016) over a (steps, envs) rollout.
+    """Generalised advantage estimation (Schulman et al. 2016) over a (S, steps, envs) rollout.
 
-    dones[t] marks that the episode ended at step t (the next observation starts a new one);
-    next_value is V of the observation that follows the rollout. Any axes after the first (seeds, envs)
-    are independent streams.
+    dones[:, t] marks that the episode ended at step t (the next observation starts a new one);
+    next_value (S, envs) is V of the observation that follows the rollout. Each seed and env is an
+    independent stream.
     """
     advantages = np.zeros_like(rewards)
-    last_gae = np.zeros(rewards.shape[1:])
-    for step in reversed(range(rewards.shape[0])):
-        following_value = next_value if step == rewards.shape[0] - 1 else values[step + 1]
-        nonterminal = 1.0 - dones[step]
-        delta = rewards[step] + gamma * following_value * nonterminal - values[step]
+    last_gae = np.zeros_like(next_value)
+    for step in reversed(range(rewards.shape[1])):
+        following_value = next_value if step == rewards.shape[1] - 1 else values[:, step + 1]
+        nonterminal = 1.0 - dones[:, step]
+        delta = rewards[:, step] + gamma * following_value * nonterminal - values[:, step]
         last_gae = delta + gamma * gae_lambda * nonterminal * last_gae
-        advantages[step] = last_gae
+        advantages[:, step] = last_gae
     return advantages
+
+
+def step_seeds(optimizer: torch.optim.Optimizer, seed_params: list[nn.Parameter], flat_grad: torch.Tensor,
+               updating: torch.Tensor) -> None:
+    """optimizer.step() for the seeds whose update goes on: Adam skips a seed whose gradient is None, one
+    whose target-KL stop was hit."""
+    for seed_param, grad_row, seed_updating in zip(seed_params, flat_grad, updating.tolist()):
+        seed_param.grad = grad_row if seed_updating else None
+    optimizer.step()
 
 
 # ======== The loop ================================================================================
@@ -414,10 +420,9 @@ def main() -> None:
     rngs = [np.random.default_rng(seed) for seed in seeds]  # each seed's action noise
     generators = [torch.Generator().manual_seed(seed) for seed in seeds]  # each seed's weights, then minibatches
 
-    # One vector env for all the seeds: env j of seed k is env k * num_envs + j; each seed's first films.
-    video_dirs = {k * num_envs: os.path.join(run_dir, "videos") for k, run_dir in enumerate(run_dirs)}
-    envs = make_envs(args.env, args.episodic, num_seeds * num_envs, video_dirs if args.capture_video else {},
-                     args.env_backend)
+    # One vector env for all the seeds, seen as (seeds, envs, ...) arrays; each seed's first env films.
+    video_dirs = [os.path.join(run_dir, "videos") for run_dir in run_dirs] if args.capture_video else []
+    envs = make_envs(args.env, args.episodic, num_seeds, num_envs, video_dirs, args.env_backend)
     obs_dim = envs.single_observation_space.shape[0]
     act_dim = envs.single_action_space.shape[0]
     act_low, act_high = envs.single_action_space.low, envs.single_action_space.high
@@ -435,10 +440,13 @@ def main() -> None:
     # Reward scaling (CleanRL's NormalizeReward): see ReturnScaler.
     reward_scaler = ReturnScaler(num_seeds, num_envs, args.gamma)
 
-    rollout_shape = (args.num_steps, num_seeds, num_envs)
+    # The rollout, laid out as the update reads it: seed k's transitions in row k, in time order.
+    rollout_shape = (num_seeds, args.num_steps, num_envs)
     obs_buf = np.zeros((*rollout_shape, obs_dim), dtype=np.float32)
     actions_buf = np.zeros((*rollout_shape, act_dim), dtype=np.float32)
-    rewards_buf = np.zeros(rollout_shape)
+    # r_ext stored step after step in memory (a transposed view): ReturnScaler's statistics sum in memory
+    # order, and this is the order they have summed in since before the buffers were seed-major.
+    rewards_buf = np.zeros((args.num_steps, num_seeds, num_envs)).transpose(1, 0, 2)
     dones_buf = np.zeros(rollout_shape, dtype=bool)
     terminations_buf = np.zeros(rollout_shape, dtype=bool)  # true ends only, for the reward scalers (as CleanRL's)
     # Steps whose value target bootstraps from the value of the episode's last observation.
@@ -458,8 +466,7 @@ def main() -> None:
     start_step, start_time = global_step, time.time()
     last_print = start_time
     recent_returns = [deque(maxlen=10) for _ in seeds]
-    raw_obs, _ = envs.reset(seed=[seed + global_step + env_idx for seed in seeds for env_idx in range(num_envs)])
-    raw_obs = raw_obs.reshape(num_seeds, num_envs, obs_dim)
+    raw_obs = envs.reset([seed + global_step for seed in seeds])
     obs_rms.update(raw_obs)
     next_obs = normalize(raw_obs)
 
@@ -472,56 +479,40 @@ def main() -> None:
         # The rollout
         for step in range(args.num_steps):
             global_step += num_envs
-            obs_buf[step] = next_obs
+            obs_buf[:, step] = next_obs
             action = sample_action(actor, next_obs, rngs)
-            actions_buf[step] = action  # stored unclipped: the log-prob is of what the policy sampled
-            raw_obs, reward, terminations, truncations, infos = envs.step(
-                np.clip(action, act_low, act_high).reshape(num_seeds * num_envs, act_dim))
-            rewards_buf[step] = reward.reshape(num_seeds, num_envs)
-            dones_buf[step] = (terminations | truncations).reshape(num_seeds, num_envs)
-            terminations_buf[step] = terminations.reshape(num_seeds, num_envs)
-            raw_obs = raw_obs.reshape(num_seeds, num_envs, obs_dim)
+            actions_buf[:, step] = action  # stored unclipped: the log-prob is of what the policy sampled
+            raw_obs, rewards_buf[:, step], terminations, truncations, infos = envs.step(np.clip(action, act_low, act_high))
+            dones_buf[:, step], terminations_buf[:, step] = terminations | truncations, terminations
             obs_rms.update(raw_obs)
             next_obs = normalize(raw_obs)
 
-            if dones_buf[step].any():
-                bootstrap_buf[step] = truncation_bootstraps(terminations, truncations,
-                                                            args.episodic).reshape(num_seeds, num_envs)
-                if bootstrap_buf[step].any():
-                    final_obs = np.stack([obs if obs is not None else np.zeros(obs_dim) for obs in infos["final_obs"]])
-                    final_obs_buf[step] = normalize(final_obs.reshape(num_seeds, num_envs, obs_dim))
-                episode = infos["final_info"]["episode"]
-                for env_idx in np.flatnonzero(infos["final_info"]["_episode"]):
-                    seed_index = env_idx // num_envs
-                    recent_returns[seed_index].append(float(episode["r"][env_idx]))
-                    writers[seed_index].add_scalar("charts/episodic_return", episode["r"][env_idx], global_step)
-                    writers[seed_index].add_scalar("charts/episodic_length", episode["l"][env_idx], global_step)
+            if "ended" in infos:
+                bootstrap_buf[:, step] = truncation_bootstraps(terminations, truncations, args.episodic)
+                if bootstrap_buf[:, step].any():
+                    final_obs_buf[:, step] = normalize(infos["last_obs"])
+                log_episodes(writers, recent_returns, infos, global_step)
 
         # The reward: r_ext, divided by the running std of its discounted return (see ReturnScaler)
         rewards = reward_scaler(rewards_buf, terminations_buf)
 
         # --- values and advantages ---
         # Values and log-probs of the whole rollout in one batch, from the networks that acted; each
-        # seed's batch is its (steps x envs) transitions in time order.
-        b_obs = torch.from_numpy(seed_major(obs_buf))
-        b_actions = torch.from_numpy(seed_major(actions_buf))
+        # seed's batch is its row of the buffers: its (steps x envs) transitions in time order.
+        b_obs, b_actions = torch.from_numpy(obs_buf).flatten(1, 2), torch.from_numpy(actions_buf).flatten(1, 2)
         with torch.no_grad():
             b_logprobs = agent.log_prob(b_obs, b_actions)
-            values = agent.get_value(b_obs).numpy().reshape(num_seeds, args.num_steps, num_envs)
-            values = values.transpose(1, 0, 2).astype(np.float64)
+            values = agent.get_value(b_obs).numpy().reshape(rollout_shape).astype(np.float64)
             next_value = agent.get_value(torch.from_numpy(next_obs)).numpy().astype(np.float64)
             if bootstrap_buf.any():
-                final_values = agent.get_value(torch.from_numpy(seed_major(final_obs_buf))).numpy()
-                final_values = final_values.reshape(num_seeds, args.num_steps, num_envs).transpose(1, 0, 2)
+                final_values = agent.get_value(torch.from_numpy(final_obs_buf).flatten(1, 2)).numpy().reshape(rollout_shape)
                 rewards[bootstrap_buf] += args.gamma * final_values[bootstrap_buf]
 
         advantages = compute_advantages(rewards, values, next_value, dones_buf, args.gamma, args.gae_lambda)
         check_finite("advantages", advantages, global_step)
         returns = advantages + values
-
-        b_advantages = torch.from_numpy(seed_major(advantages).astype(np.float32))
-        b_returns = torch.from_numpy(seed_major(returns).astype(np.float32))
-        b_values = torch.from_numpy(seed_major(values).astype(np.float32))
+        b_advantages, b_returns, b_values = (torch.from_numpy(x.astype(np.float32)).flatten(1, 2)
+                                             for x in (advantages, returns, values))
         # ---
 
         trained_idx, num_epochs = torch.arange(batch_size), args.update_epochs  # every transition trains
@@ -530,15 +521,14 @@ def main() -> None:
         # Optimise the clipped surrogate L^CLIP and the clipped value loss of the PPO paper; each seed's
         # loss is its own mean over its own minibatch, and their sum gives each seed its own gradient.
         each_seed = torch.arange(num_seeds).unsqueeze(1)  # indexes (S, batch) with perm
-        updating, all_updating = torch.ones(num_seeds, dtype=torch.bool), True  # False once a seed's target-KL stop is hit
+        updating = torch.ones(num_seeds, dtype=torch.bool)  # False once a seed's target-KL stop is hit
         clipped_fraction, epochs_done = torch.zeros(num_seeds), torch.zeros(num_seeds)
         logged = {}  # each seed's figures of the last minibatch it trained on, as CleanRL logs them
         for _ in range(num_epochs):
             # Shuffle once per epoch; the minibatches are then contiguous slices (views, no copies).
             perm = trained_idx[torch.stack([torch.randperm(len(trained_idx), generator=generator) for generator in generators])]
-            e_obs, e_actions, e_logprobs = b_obs[each_seed, perm], b_actions[each_seed, perm], b_logprobs[each_seed, perm]
-            e_advantages, e_returns, e_values = (b_advantages[each_seed, perm], b_returns[each_seed, perm],
-                                                 b_values[each_seed, perm])
+            e_obs, e_actions, e_logprobs, e_advantages, e_returns, e_values = (
+                batch[each_seed, perm] for batch in (b_obs, b_actions, b_logprobs, b_advantages, b_returns, b_values))
             ratios = []  # detached, for the clip fraction, counted once per epoch
             for start in range(0, minibatch_size * args.num_minibatches, minibatch_size):
                 mb = slice(start, start + minibatch_size)
@@ -566,13 +556,7 @@ def main() -> None:
                 flat_grad.zero_()
                 loss.sum().backward()
                 clip_grad_norms(flat_grad, args.max_grad_norm)
-                if not all_updating:  # Adam skips a seed whose target-KL stop was hit
-                    for seed_param, seed_updating in zip(seed_params, updating.tolist()):
-                        seed_param.grad = seed_param.grad if seed_updating else None
-                optimizer.step()
-                if not all_updating:
-                    for seed_param, grad_row in zip(seed_params, flat_grad):
-                        seed_param.grad = grad_row
+                step_seeds(optimizer, seed_params, flat_grad, updating)
 
             with torch.no_grad():  # of the epoch's last minibatch, as CleanRL logs and checks it
                 approx_kl = ((ratio - 1) - logratio).mean(1)  # http://joschu.net/blog/kl-approx.html
@@ -583,7 +567,6 @@ def main() -> None:
                 epochs_done += updating
             if args.target_kl is not None:
                 updating &= logged["approx_kl"] <= args.target_kl
-                all_updating = bool(updating.all())
                 if not updating.any():
                     break
         # ---
@@ -782,9 +765,9 @@ def log_ppo_update(writers: list[SummaryWriter], global_step: int, learning_rate
                    values: np.ndarray, sps: int) -> None:
     """The update's figures under CleanRL's tags, per seed (its losses only if its policy was updated)."""
     for seed_index, writer in enumerate(writers):
-        var_returns = np.var(returns[:, seed_index])
+        var_returns = np.var(returns[seed_index])
         explained_var = (np.nan if var_returns == 0 else
-                         1 - np.var(returns[:, seed_index] - values[:, seed_index]) / var_returns)
+                         1 - np.var(returns[seed_index] - values[seed_index]) / var_returns)
         writer.add_scalar("charts/learning_rate", learning_rate, global_step)
         if logged:
             for name in ("value_loss", "policy_loss", "entropy", "approx_kl"):
@@ -794,6 +777,14 @@ def log_ppo_update(writers: list[SummaryWriter], global_step: int, learning_rate
         writer.add_scalar("charts/SPS", sps, global_step)
 
 
+def log_episodes(writers: list[SummaryWriter], recent_returns: list[deque], infos: dict, global_step: int) -> None:
+    """Each episode that ended at this step, in its seed's run: its dense return and length."""
+    for k, j in zip(*infos["ended"].nonzero()):
+        recent_returns[k].append(float(infos["episode_return"][k, j]))
+        writers[k].add_scalar("charts/episodic_return", infos["episode_return"][k, j], global_step)
+        writers[k].add_scalar("charts/episodic_length", infos["episode_length"][k, j], global_step)
+
+
 def print_progress(global_step: int, total_timesteps: int, recent_returns: list[deque], sps: int) -> None:
     mean_return = " ".join(f"{np.mean(r):9.1f}" if r else "      n/a" for r in recent_returns)
     eta = (total_timesteps - global_step) / max(sps, 1)
@@ -801,7 +792,7 @@ def print_progress(global_step: int, total_timesteps: int, recent_returns: list[
           f"SPS {sps:5d}  ETA {eta / 60:6.1f} min", flush=True)
 
 
-def stop_if_signalled(stop_signals: list[str], envs: gym.vector.VectorEnv, global_step: int, run_dirs: list[str]) -> None:
+def stop_if_signalled(stop_signals: list[str], envs: SeedEnvs, global_step: int, run_dirs: list[str]) -> None:
     """Stop after a stop signal's checkpoint, saying how to continue."""
     if stop_signals:
         envs.close()

@@ -1,4 +1,4 @@
-"""The one piece the agent scripts share: the paper's *episodic-reward* version of a Gymnasium task.
+"""What the agent scripts share: the paper's *episodic-reward* version of a Gymnasium task, and its vector envs.
 
 Sec. 5.1 of the EE paper: "rather than providing the per timestep reward r_t, we provided the whole
 episode reward R = sum_t r_t at the last step of an episode and zero rewards in other steps."
@@ -100,3 +100,41 @@ class EnvpoolVectorEnv:
     def close(self) -> None:
         if self.pool is not None:
             self.pool.close()
+
+
+class SeedEnvs:
+    """The envs of S seeds, E each, in one vector env (``SyncVectorEnv`` with SAME_STEP autoreset, or
+    ``EnvpoolVectorEnv``), seen as the agents see them: (seeds, envs, ...) arrays. Env j of seed k is env
+    k * E + j of the vector env.
+
+    ``step`` returns the next observations, rewards, terminations and truncations, each (S, E, ...), and
+    infos: ``last_obs``, s' of each transition (the next observation, or, where the episode ended, its last
+    one: the vector env has already reset that env); and where an episode ended, ``ended`` (S, E) and the
+    episode's dense ``episode_return`` and ``episode_length`` (RecordEpisodeStatistics' figures, 0 elsewhere).
+    """
+
+    def __init__(self, envs, num_seeds: int, num_envs: int):
+        self.envs, self.shape = envs, (num_seeds, num_envs)
+        self.single_observation_space, self.single_action_space = envs.single_observation_space, envs.single_action_space
+
+    def reset(self, seeds: list[int]) -> np.ndarray:
+        """New episodes in every env: env j of seed k starts from seed seeds[k] + j."""
+        obs, _ = self.envs.reset(seed=[seed + j for seed in seeds for j in range(self.shape[1])])
+        return obs.reshape(*self.shape, -1)
+
+    def step(self, actions: np.ndarray):
+        obs, reward, terminations, truncations, infos = self.envs.step(actions.reshape(-1, actions.shape[-1]))
+        obs = obs.reshape(*self.shape, -1)
+        seed_infos = {"last_obs": obs}
+        if "final_info" in infos:
+            ended = (terminations | truncations).nonzero()[0]
+            last_obs = seed_infos["last_obs"] = obs.copy()
+            last_obs.reshape(-1, obs.shape[-1])[ended] = np.stack(infos["final_obs"][ended])
+            episode = infos["final_info"]["episode"]
+            seed_infos.update(ended=infos["final_info"]["_episode"].reshape(self.shape),
+                              episode_return=episode["r"].reshape(self.shape), episode_length=episode["l"].reshape(self.shape))
+        return (obs, reward.reshape(self.shape), terminations.reshape(self.shape), truncations.reshape(self.shape),
+                seed_infos)
+
+    def close(self) -> None:
+        self.envs.close()

@@ -33,7 +33,7 @@ SHORT = ["--env", "Hopper-v5", "--total-timesteps", "4096", "--num-steps", "512"
 EE = ["--period", "2048", "--explore-steps", "1024", "--stall-window", "1024"]
 BASES = {
     "ppo": ("ppo", []),
-    "ppo_targetkl": ("ppo", ["--target-kl", "0.002"]),
+    "ppo_targetkl": ("ppo", ["--update-epochs", "10", "--target-kl", "0.0002"]),  # seeds stop at other epochs
     "rnd": ("ppo_rnd", []),
     "gasil": ("ppo_gasil", []),
     "ee_interval": ("ee_ppo", ["--schedule", "interval", *EE]),
@@ -97,8 +97,8 @@ def main() -> None:
         return
     verdicts = {}
     for name in CASES:
-        if not (args.base / name).is_dir() or not (args.out / name).is_dir():
-            continue
+        if not (args.base / name / "runs").is_dir() or not (args.out / name / "runs").is_dir():
+            continue  # a case that one of the two did not run (run --cases)
         same = same_runs(args.base / name / "runs", args.out / name / "runs", checkpoints=True, every_tag=True,
                          prefix=f"{name}: ")
         lines_same = console(args.base / name) == console(args.out / name)

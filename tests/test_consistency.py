@@ -82,4 +82,4 @@ def test_the_checker_sees_a_difference():
     # The checks above would pass trivially if the extraction found nothing; a changed copy must differ.
     region = REGIONS["ppo.py"]["ppo update"]
     assert region.replace("clip_coef", "clip_coeff") != REGIONS["ee_ppo.py"]["ppo update"]
-    assert "optimizer.step()" in region and "compute_advantages(" in REGIONS["ppo.py"]["values and advantages"]
+    assert "step_seeds(optimizer" in region and "compute_advantages(" in REGIONS["ppo.py"]["values and advantages"]

@@ -29,16 +29,16 @@ def test_running_mean_std_matches_numpy_on_each_seeds_stream():
 
 def test_gae_against_hand_computation():
     gamma, lam = 0.9, 0.5
-    rewards = np.array([[1.0], [0.0], [2.0]])
-    values = np.array([[0.5], [0.2], [0.1]])
-    dones = np.array([[False], [True], [False]])  # the first episode ends at step 1
-    next_value = np.array([0.3])
+    rewards = np.array([[[1.0], [0.0], [2.0]]])  # (seeds, steps, envs)
+    values = np.array([[[0.5], [0.2], [0.1]]])
+    dones = np.array([[[False], [True], [False]]])  # the first episode ends at step 1
+    next_value = np.array([[0.3]])
     delta2 = 2.0 + gamma * 0.3 - 0.1
     delta1 = 0.0 - 0.2  # terminal: no bootstrap from the next episode's first value
     delta0 = 1.0 + gamma * 0.2 - 0.5
     expected = [delta0 + gamma * lam * delta1, delta1, delta2]
     advantages = ppo.compute_advantages(rewards, values, next_value, dones, gamma, lam)
-    np.testing.assert_allclose(advantages[:, 0], expected)
+    np.testing.assert_allclose(advantages[0, :, 0], expected)
 
 
 def test_truncation_bootstraps_only_on_the_dense_task():
@@ -165,7 +165,7 @@ def test_reward_scale_on_an_episodic_stream_matches_gymnasiums_normalize_reward(
     scaler = ppo.ReturnScaler(num_seeds=1, num_envs=1, gamma=0.99)
     terminations = rewards != 0  # each episode ends in termination (CleanRL's sum is cut only there)
     for start in range(0, len(rewards), 2048):  # rollouts of 2048 steps
-        ours = scaler(rewards[start:start + 2048, None, None], terminations[start:start + 2048, None, None])
+        ours = scaler(rewards[None, start:start + 2048, None], terminations[None, start:start + 2048, None])
     divisor = np.sqrt(scaler.return_rms.var[0] + 1e-8)
 
     class Stream(gym.Env):

@@ -57,8 +57,8 @@ def test_bonus_normalisation_on_a_hand_made_stream():
     """The bonus is divided by the running std of its discounted sum, CleanRL's: cut only at a terminal
     step, before its reward is added; no mean is subtracted."""
     scaler = ppo_rnd.ReturnScaler(num_seeds=1, num_envs=1, gamma=0.5)
-    bonus = np.full((4, 1, 1), 2.0)
-    terminations = np.array([False, False, True, False]).reshape(4, 1, 1)
+    bonus = np.full((1, 4, 1), 2.0)  # (seeds, steps, envs)
+    terminations = np.array([False, False, True, False]).reshape(1, 4, 1)
     sums = np.array([2.0, 3.0, 2.0, 3.0])  # 2, 2*0.5+2, cut before the terminal step's 2, then 2*0.5+2
     # the statistics start from variance 1 with weight 1e-4, as Gymnasium's do
     count = 1e-4 + 4

@@ -102,7 +102,7 @@ def test_a_non_finite_advantage_stops_the_run_and_keeps_the_last_good_checkpoint
         calls.append(1)
         advantages = real(*args)
         if len(calls) == 3:
-            advantages[5] = np.nan
+            advantages[:, 5] = np.nan
         return advantages
 
     monkeypatch.setattr(ppo, "compute_advantages", poisoned)

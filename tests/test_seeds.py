@@ -64,9 +64,11 @@ def test_a_seed_beside_another_does_what_it_does_alone(script, extra, tmp_path, 
     flags = SHORT + extra + ["--total-timesteps", "512"]  # one rollout, one update
     pair = run(script, flags + ["--seed", "1", "--num-seeds", "2"], tmp_path / "pair", monkeypatch)
     alone = run(script, flags + ["--seed", "2"], tmp_path / "alone", monkeypatch)
-    for name in ("obs", "actions", "rewards", "values"):  # (steps, seeds, envs, ...): seed 2 is index 1 of the pair
+    for name in ("obs", "actions"):  # what each step acted on, (steps, seeds, envs, ...): seed 2 is index 1 of the pair
         np.testing.assert_allclose(pair[name][:, 1], alone[name][:, 0], **TOLERANCE, err_msg=name)
-    assert not np.allclose(pair["rewards"][:, 0], pair["rewards"][:, 1])  # the two seeds did differ
+    for name in ("rewards", "values"):  # the rollout, (seeds, steps, envs)
+        np.testing.assert_allclose(pair[name][1], alone[name][0], **TOLERANCE, err_msg=name)
+    assert not np.allclose(pair["rewards"][0], pair["rewards"][1])  # the two seeds did differ
     updated_pair, updated_alone = checkpoint_of(tmp_path / "pair", 2), checkpoint_of(tmp_path / "alone", 2)
     for name, tensor in updated_alone["agent"].items():  # the first update moved seed 2 as it moves it alone
         torch.testing.assert_close(updated_pair["agent"][name], tensor, **TOLERANCE)

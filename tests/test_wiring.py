@@ -101,7 +101,7 @@ def test_a_truncated_episodes_value_target_bootstraps_from_its_final_observation
     for iteration, ((rewards, _, _, dones, *_), _) in enumerate(reached):
         scaled_reward = scaled[iteration][1]
         run_steps = 64 * iteration + np.arange(1, 65)  # the run's step count after each of the rollout's steps
-        truncated = (run_steps % TRUNCATION == 0).reshape(64, 1, 1)
+        truncated = (run_steps % TRUNCATION == 0).reshape(1, 64, 1)  # (seeds, steps, envs)
         np.testing.assert_array_equal(dones, truncated)
         bootstrap = 0.0 if episodic else 0.99 * 10.0
         np.testing.assert_allclose(rewards[truncated], scaled_reward[truncated] + bootstrap, rtol=1e-6)
