@@ -422,6 +422,28 @@ def compute_advantages(rewards: np.ndarray, values: np.ndarray, next_value: np.n
     return advantages
 
 
+def ppo_loss(agent: Agent, obs: torch.Tensor, actions: torch.Tensor, logprobs: torch.Tensor, advantages: torch.Tensor,
+             returns: torch.Tensor, values: torch.Tensor, args) -> tuple[torch.Tensor, ...]:
+    """The loss of the PPO paper on an (S, minibatch) batch: the clipped surrogate L^CLIP (Eq. 2 of the EE
+    paper), the clipped value loss and the entropy bonus, each seed's its own mean over its own
+    minibatch. Returns the loss, its three terms, and the log-ratio and ratio of the new policy to the old."""
+    logratio = agent.log_prob(obs, actions) - logprobs
+    ratio = logratio.exp()
+    if args.norm_adv:
+        advantages = (advantages - advantages.mean(1, keepdim=True)) / (advantages.std(1, keepdim=True) + 1e-8)
+    pg_loss = torch.max(-advantages * ratio, -advantages * torch.clamp(ratio, 1 - args.clip_coef, 1 + args.clip_coef)).mean(1)
+
+    new_value = agent.get_value(obs)
+    if args.clip_vloss:
+        v_clipped = values + torch.clamp(new_value - values, -args.clip_coef, args.clip_coef)
+        v_loss = 0.5 * torch.max((new_value - returns).pow(2), (v_clipped - returns).pow(2)).mean(1)
+    else:
+        v_loss = 0.5 * (new_value - returns).pow(2).mean(1)
+
+    entropy = agent.entropy()
+    return pg_loss - args.ent_coef * entropy + args.vf_coef * v_loss, pg_loss, v_loss, entropy, logratio, ratio
+
+
 def step_seeds(optimizer: torch.optim.Optimizer, seed_params: list[nn.Parameter], flat_grad: torch.Tensor,
                updating: torch.Tensor) -> None:
     """optimizer.step() for the seeds whose update goes on: Adam skips a seed whose gradient is None, one
@@ -505,8 +527,7 @@ def main() -> None:
     # One vector env for all the seeds, seen as (seeds, envs, ...) arrays; each seed's first env films.
     video_dirs = [os.path.join(run_dir, "videos") for run_dir in run_dirs] if args.capture_video else []
     envs = make_envs(args.env, args.episodic, num_seeds, num_envs, video_dirs, args.env_backend)
-    obs_dim = envs.single_observation_space.shape[0]
-    act_dim = envs.single_action_space.shape[0]
+    obs_dim, act_dim = envs.single_observation_space.shape[0], envs.single_action_space.shape[0]
     act_low, act_high = envs.single_action_space.low, envs.single_action_space.high
 
     agent = Agent(obs_dim, act_dim, generators)
@@ -544,14 +565,12 @@ def main() -> None:
     # s' of each step, unnormalised, for the bonus: at an episode's end its last observation, not the reset one.
     next_raw_obs_buf = np.zeros((*rollout_shape, obs_dim))
 
-    global_step, first_iteration = 0, 1
     if checkpoints:  # everything but the envs, which start fresh episodes (the open ones are dropped)
         with checkpoint_fit(args.resume):
             restore_ppo(checkpoints, agent, optimizer, seed_params, obs_rms, reward_scaler.return_rms, generators, rngs)
             restore_rnd(checkpoints, rnd_predictor, rnd_target, rnd_optimizer, rnd_params, rnd_obs_rms)
             exploration_scaler.return_rms.load_state_dicts([checkpoint["bonus_rms"] for checkpoint in checkpoints])
-        global_step, first_iteration = checkpoints[0]["global_step"], checkpoints[0]["iteration"] + 1
-        print(f"resuming {' '.join(run_dirs)} at step {global_step}", flush=True)
+    global_step, first_iteration = resume_point(checkpoints, run_dirs)
 
     writers, run_provenance = open_writers(run_dirs, vars(args), seeds, global_step, resumed=checkpoints is not None)
     stop_signals = catch_stop_signals()
@@ -617,8 +636,7 @@ def main() -> None:
         trained_idx, num_epochs = torch.arange(batch_size), args.update_epochs  # every transition trains
 
         # --- ppo update ---
-        # Optimise the clipped surrogate L^CLIP and the clipped value loss of the PPO paper; each seed's
-        # loss is its own mean over its own minibatch, and their sum gives each seed its own gradient.
+        # Epochs of minibatch steps on ppo_loss; the sum of the seeds' losses gives each seed its own gradient.
         each_seed = torch.arange(num_seeds).unsqueeze(1)  # indexes (S, batch) with perm
         updating = torch.ones(num_seeds, dtype=torch.bool)  # False once a seed's target-KL stop is hit
         clipped_fraction, epochs_done = torch.zeros(num_seeds), torch.zeros(num_seeds)
@@ -626,32 +644,12 @@ def main() -> None:
         for _ in range(num_epochs):
             # Shuffle once per epoch; the minibatches are then contiguous slices (views, no copies).
             perm = trained_idx[torch.stack([torch.randperm(len(trained_idx), generator=generator) for generator in generators])]
-            e_obs, e_actions, e_logprobs, e_advantages, e_returns, e_values = (
-                batch[each_seed, perm] for batch in (b_obs, b_actions, b_logprobs, b_advantages, b_returns, b_values))
+            shuffled = [batch[each_seed, perm] for batch in (b_obs, b_actions, b_logprobs, b_advantages, b_returns, b_values)]
             ratios = []  # detached, for the clip fraction, counted once per epoch
             for start in range(0, minibatch_size * args.num_minibatches, minibatch_size):
                 mb = slice(start, start + minibatch_size)
-                logratio = agent.log_prob(e_obs[:, mb], e_actions[:, mb]) - e_logprobs[:, mb]
-                ratio = logratio.exp()
+                loss, pg_loss, v_loss, entropy, logratio, ratio = ppo_loss(agent, *(batch[:, mb] for batch in shuffled), args)
                 ratios.append(ratio.detach())
-
-                mb_advantages = e_advantages[:, mb]
-                if args.norm_adv:
-                    mb_advantages = ((mb_advantages - mb_advantages.mean(1, keepdim=True))
-                                     / (mb_advantages.std(1, keepdim=True) + 1e-8))
-                pg_loss = torch.max(-mb_advantages * ratio,
-                                    -mb_advantages * torch.clamp(ratio, 1 - args.clip_coef, 1 + args.clip_coef)).mean(1)
-
-                new_value = agent.get_value(e_obs[:, mb])
-                if args.clip_vloss:
-                    v_clipped = e_values[:, mb] + torch.clamp(new_value - e_values[:, mb], -args.clip_coef, args.clip_coef)
-                    v_loss = 0.5 * torch.max((new_value - e_returns[:, mb]).pow(2),
-                                             (v_clipped - e_returns[:, mb]).pow(2)).mean(1)
-                else:
-                    v_loss = 0.5 * (new_value - e_returns[:, mb]).pow(2).mean(1)
-
-                entropy = agent.entropy()
-                loss = pg_loss - args.ent_coef * entropy + args.vf_coef * v_loss
                 flat_grad.zero_()
                 loss.sum().backward()
                 clip_grad_norms(flat_grad, args.max_grad_norm)
@@ -689,9 +687,8 @@ def main() -> None:
                 **rnd_state(k, rnd_predictor, rnd_target, rnd_optimizer, rnd_params, rnd_obs_rms),
                 "bonus_rms": exploration_scaler.return_rms.state_dict(k)}
                 for k in range(num_seeds)])
-        if time.time() - last_print >= 10 or iteration in (1, num_iterations):
-            last_print = time.time()
-            print_progress(global_step, args.total_timesteps, recent_returns, sps)
+        last_print = print_progress(last_print, iteration, num_iterations, global_step, args.total_timesteps,
+                                    recent_returns, sps)
         if iteration < num_iterations:
             stop_if_signalled(stop_signals, envs, global_step, run_dirs)
 
@@ -699,12 +696,7 @@ def main() -> None:
 
     # CleanRL's evaluation after training: deterministic episodes of each seed's final policy
     if args.eval_episodes:
-        for seed, writer, returns in zip(seeds, writers, evaluate(agent, normalize, args.env, args.episodic,
-                                                                   args.eval_episodes)):
-            for idx, episodic_return in enumerate(returns):
-                writer.add_scalar("eval/episodic_return", episodic_return, idx)
-            print(f"eval: seed {seed}: return {np.mean(returns):.1f} ± {np.std(returns):.1f} over {len(returns)} "
-                  "episodes (mean action, frozen observation statistics)", flush=True)
+        log_evaluation(writers, seeds, evaluate(agent, normalize, args.env, args.episodic, args.eval_episodes))
     for writer in writers:
         writer.close()
 
@@ -904,11 +896,16 @@ def log_episodes(writers: list[SummaryWriter], recent_returns: list[deque], info
         writers[k].add_scalar("charts/episodic_length", infos["episode_length"][k, j], global_step)
 
 
-def print_progress(global_step: int, total_timesteps: int, recent_returns: list[deque], sps: int) -> None:
+def print_progress(last_print: float, iteration: int, num_iterations: int, global_step: int, total_timesteps: int,
+                   recent_returns: list[deque], sps: int) -> float:
+    """A progress line at the first and last iteration and every 10 s between; returns when it last printed."""
+    if time.time() - last_print < 10 and iteration not in (1, num_iterations):
+        return last_print
     mean_return = " ".join(f"{np.mean(r):9.1f}" if r else "      n/a" for r in recent_returns)
     eta = (total_timesteps - global_step) / max(sps, 1)
     print(f"step {global_step:>9}/{total_timesteps}  return(last 10) {mean_return}  "
           f"SPS {sps:5d}  ETA {eta / 60:6.1f} min", flush=True)
+    return time.time()
 
 
 def stop_if_signalled(stop_signals: list[str], envs: SeedEnvs, global_step: int, run_dirs: list[str]) -> None:
@@ -917,6 +914,15 @@ def stop_if_signalled(stop_signals: list[str], envs: SeedEnvs, global_step: int,
         envs.close()
         sys.exit(f"error: stopped by {stop_signals[0]} at step {global_step}, its checkpoint written: continue "
                  f"with --resume {run_dirs[0]}")
+
+
+def log_evaluation(writers: list[SummaryWriter], seeds: list[int], seed_returns: list[list[float]]) -> None:
+    """Each seed's evaluation returns, as eval/episodic_return against the episode's index, and its summary."""
+    for seed, writer, returns in zip(seeds, writers, seed_returns):
+        for idx, episodic_return in enumerate(returns):
+            writer.add_scalar("eval/episodic_return", episodic_return, idx)
+        print(f"eval: seed {seed}: return {np.mean(returns):.1f} ± {np.std(returns):.1f} over {len(returns)} "
+              "episodes (mean action, frozen observation statistics)", flush=True)
 
 
 def evaluate(agent: Agent, normalize, env_id: str, episodic: bool, episodes: int) -> list[list[float]]:
@@ -941,6 +947,15 @@ def evaluate(agent: Agent, normalize, env_id: str, episodic: bool, episodes: int
         env.close()
         seed_returns.append(returns)
     return seed_returns
+
+
+def resume_point(checkpoints: list[dict] | None, run_dirs: list[str]) -> tuple[int, int]:
+    """The global step and the first iteration to run: a new run's, or after a resumed run's checkpoint."""
+    if not checkpoints:
+        return 0, 1
+    global_step = checkpoints[0]["global_step"]
+    print(f"resuming {' '.join(run_dirs)} at step {global_step}", flush=True)
+    return global_step, checkpoints[0]["iteration"] + 1
 
 
 def run_state(script: str, flags: dict, run_dirs: list[str], run_provenance: dict, wandb_id: str | None, seed: int,
