@@ -11,7 +11,7 @@ ppo_rnd.py). nu is set by --schedule (Sec. 4):
                first d*T steps of each period, 0 for the rest (Fig. 1);
   - first_exp: nu = 1 for the first --explore-steps (3e5) steps, then 0 (Fig. 2);
   - adaptive:  not in the paper (its future work, Sec. 6): each seed switches stage when the current
-               stage's signal stalls for --stall-window steps (see AdaptiveNu);
+               stage's signal stalls for --stall-window steps (see NuSchedule);
   - direct:    the Sec. 5.4 ablation, no stages: r = alpha*r_im + (1 - alpha)*r_ext + beta*r_exp.
 In the exploration stage (nu = 1) imitation has no effect at all; in the self-imitation stage (nu = 0)
 the reward is r_im alone. The buffer is ranked by the external return only (Sec. 4). --explore-mode
@@ -62,7 +62,7 @@ import torch.nn as nn
 import tyro
 from torch.utils.tensorboard import SummaryWriter
 
-from wrappers import EnvpoolVectorEnv, EpisodicReward
+from wrappers import EnvpoolVectorEnv, EpisodicReward, SeedEnvs
 
 
 @dataclass
@@ -196,24 +196,25 @@ def make_env(env_id: str, episodic: bool, video_dir: str | None = None):
     return thunk
 
 
-def make_envs(env_id: str, episodic: bool, num_envs: int, video_dirs: dict[int, str], backend: str):
-    """All the seeds' envs in one vector env: env j of seed k is env k * (envs per seed) + j; env i
-    records videos into video_dirs[i], where given (Gymnasium's backend only).
+def make_envs(env_id: str, episodic: bool, num_seeds: int, num_envs: int, video_dirs: list[str], backend: str) -> SeedEnvs:
+    """All the seeds' envs in one vector env, handing (seeds, envs, ...) arrays (wrappers.SeedEnvs); seed
+    k's first env records videos into video_dirs[k], where given (Gymnasium's backend only).
 
     SAME_STEP autoreset: the step that ends an episode already returns the next episode's first
-    observation (the last one is in infos["final_obs"]), so no dummy cross-episode transition exists.
+    observation (the last one is in infos["last_obs"]), so no dummy cross-episode transition exists.
     envpool's backend gives the same (see wrappers.EnvpoolVectorEnv).
     """
+    video_dir = dict(zip(range(0, num_seeds * num_envs, num_envs), video_dirs))
     try:
         if backend == "envpool":
-            envs = EnvpoolVectorEnv(env_id, episodic, num_envs)
+            envs = EnvpoolVectorEnv(env_id, episodic, num_seeds * num_envs)
         else:
-            envs = gym.vector.SyncVectorEnv([make_env(env_id, episodic, video_dirs.get(i)) for i in range(num_envs)],
+            envs = gym.vector.SyncVectorEnv([make_env(env_id, episodic, video_dir.get(i)) for i in range(num_seeds * num_envs)],
                                             autoreset_mode=gym.vector.AutoresetMode.SAME_STEP, copy=False)
     except gym.error.Error as error:  # e.g. a registered task whose dependencies are not installed
         sys.exit(f"error: --env {env_id} cannot be made: {str(error).splitlines()[0]}")
     check_spaces(envs, env_id)
-    return envs
+    return SeedEnvs(envs, num_seeds, num_envs)
 
 
 # ======== The PPO core (the same words in every agent script) =====================================
@@ -281,14 +282,14 @@ class ReturnScaler:
         self.gamma = gamma
 
     def __call__(self, rewards: np.ndarray, terminations: np.ndarray) -> np.ndarray:
-        """Scale a (steps, S, envs) rollout of rewards, each seed by its own statistics; terminations[t]
+        """Scale a (S, steps, envs) rollout of rewards, each seed by its own statistics; terminations[:, t]
         marks a terminal step t (not a truncation)."""
         sums = np.zeros_like(rewards)
-        for step in range(len(rewards)):
-            self.discounted_sum = self.discounted_sum * self.gamma * (1 - terminations[step]) + rewards[step]
-            sums[step] = self.discounted_sum
-        self.return_rms.update(sums.transpose(1, 0, 2).reshape(sums.shape[1], -1))
-        return rewards / np.sqrt(self.return_rms.var + 1e-8)[:, None]
+        for step in range(rewards.shape[1]):
+            self.discounted_sum = self.discounted_sum * self.gamma * (1 - terminations[:, step]) + rewards[:, step]
+            sums[:, step] = self.discounted_sum
+        self.return_rms.update(sums.reshape(len(sums), -1))
+        return rewards / np.sqrt(self.return_rms.var + 1e-8)[:, None, None]
 
 
 def layer_init(layer: nn.Linear, generator: torch.Generator, std: float = np.sqrt(2), bias_const: float = 0.0) -> nn.Linear:
@@ -411,11 +412,6 @@ def sample_action(actor: list[np.ndarray], obs: np.ndarray, rngs: list[np.random
     return mean + np.exp(actor[-1]) * noise
 
 
-def seed_major(rollout: np.ndarray) -> np.ndarray:
-    """A (steps, S, envs, ...) rollout as (S, steps * envs, ...): each seed's batch, in time order."""
-    return np.ascontiguousarray(np.swapaxes(rollout, 0, 1).reshape(rollout.shape[1], -1, *rollout.shape[3:]))
-
-
 def truncation_bootstraps(terminations: np.ndarray, truncations: np.ndarray, episodic: bool) -> np.ndarray:
     """Which finished episodes bootstrap their value target from V(last observation).
 
@@ -432,21 +428,52 @@ def truncation_bootstraps(terminations: np.ndarray, truncations: np.ndarray, epi
 
 def compute_advantages(rewards: np.ndarray, values: np.ndarray, next_value: np.ndarray, dones: np.ndarray,
                        gamma: float, gae_lambda: float) -> np.ndarray:
-    """Generalised advantage estimation (Schulman et al. 2016) over a (steps, envs) rollout.
+    """Generalised advantage estimation (Schulman et al. 2016) over a (S, steps, envs) rollout.
 
-    dones[t] marks that the episode ended at step t (the next observation starts a new one);
-    next_value is V of the observation that follows the rollout. Any axes after the first (seeds, envs)
-    are independent streams.
+    dones[:, t] marks that the episode ended at step t (the next observation starts a new one);
+    next_value (S, envs) is V of the observation that follows the rollout. Each seed and env is an
+    independent stream.
     """
     advantages = np.zeros_like(rewards)
-    last_gae = np.zeros(rewards.shape[1:])
-    for step in reversed(range(rewards.shape[0])):
-        following_value = next_value if step == rewards.shape[0] - 1 else values[step + 1]
-        nonterminal = 1.0 - dones[step]
-        delta = rewards[step] + gamma * following_value * nonterminal - values[step]
+    last_gae = np.zeros_like(next_value)
+    for step in reversed(range(rewards.shape[1])):
+        following_value = next_value if step == rewards.shape[1] - 1 else values[:, step + 1]
+        nonterminal = 1.0 - dones[:, step]
+        delta = rewards[:, step] + gamma * following_value * nonterminal - values[:, step]
         last_gae = delta + gamma * gae_lambda * nonterminal * last_gae
-        advantages[step] = last_gae
+        advantages[:, step] = last_gae
     return advantages
+
+
+def ppo_loss(agent: Agent, obs: torch.Tensor, actions: torch.Tensor, logprobs: torch.Tensor, advantages: torch.Tensor,
+             returns: torch.Tensor, values: torch.Tensor, args) -> tuple[torch.Tensor, ...]:
+    """The loss of the PPO paper on an (S, minibatch) batch: the clipped surrogate L^CLIP (Eq. 2 of the EE
+    paper), the clipped value loss and the entropy bonus, each seed's its own mean over its own
+    minibatch. Returns the loss, its three terms, and the log-ratio and ratio of the new policy to the old."""
+    logratio = agent.log_prob(obs, actions) - logprobs
+    ratio = logratio.exp()
+    if args.norm_adv:
+        advantages = (advantages - advantages.mean(1, keepdim=True)) / (advantages.std(1, keepdim=True) + 1e-8)
+    pg_loss = torch.max(-advantages * ratio, -advantages * torch.clamp(ratio, 1 - args.clip_coef, 1 + args.clip_coef)).mean(1)
+
+    new_value = agent.get_value(obs)
+    if args.clip_vloss:
+        v_clipped = values + torch.clamp(new_value - values, -args.clip_coef, args.clip_coef)
+        v_loss = 0.5 * torch.max((new_value - returns).pow(2), (v_clipped - returns).pow(2)).mean(1)
+    else:
+        v_loss = 0.5 * (new_value - returns).pow(2).mean(1)
+
+    entropy = agent.entropy()
+    return pg_loss - args.ent_coef * entropy + args.vf_coef * v_loss, pg_loss, v_loss, entropy, logratio, ratio
+
+
+def step_seeds(optimizer: torch.optim.Optimizer, seed_params: list[nn.Parameter], flat_grad: torch.Tensor,
+               updating: torch.Tensor) -> None:
+    """optimizer.step() for the seeds whose update goes on: Adam skips a seed whose gradient is None, one
+    whose target-KL stop was hit."""
+    for seed_param, grad_row, seed_updating in zip(seed_params, flat_grad, updating.tolist()):
+        seed_param.grad = grad_row if seed_updating else None
+    optimizer.step()
 
 
 # ======== RND: the exploration bonus r_exp = ||f^(s') - f(s')||^2 (Sec. 3.3) ======================
@@ -470,15 +497,15 @@ def rnd_bonus(predictor: nn.Module, target: nn.Module, inputs: torch.Tensor) -> 
 
 def exploration_bonus(rnd_predictor: SeedMLP, rnd_target: SeedMLP, rnd_obs_rms: RunningMeanStd,
                       next_raw_obs: np.ndarray) -> tuple[np.ndarray, torch.Tensor]:
-    """The raw r_exp of a whole (steps, S, envs) rollout of s' in one batch, from the predictor as it was
-    while acting, and the predictor's inputs (its training data). RND's input statistics first take in
-    this rollout, so even the first rollout's input is whitened."""
-    steps, num_seeds, num_envs = next_raw_obs.shape[:3]
-    seed_next_raw_obs = seed_major(next_raw_obs)
+    """The raw r_exp of a whole (S, steps, envs) rollout of s' in one batch, from the predictor as it was
+    while acting, and the predictor's inputs (its training data, each seed's (steps x envs) transitions in
+    time order). RND's input statistics first take in this rollout, so even the first rollout's input is
+    whitened."""
+    seed_next_raw_obs = next_raw_obs.reshape(len(next_raw_obs), -1, next_raw_obs.shape[-1])
     rnd_obs_rms.update(seed_next_raw_obs)
     inputs = rnd_input(seed_next_raw_obs, rnd_obs_rms)
     raw_r_exp = rnd_bonus(rnd_predictor, rnd_target, inputs).numpy()
-    return raw_r_exp.reshape(num_seeds, steps, num_envs).transpose(1, 0, 2), inputs
+    return raw_r_exp.reshape(next_raw_obs.shape[:3]), inputs
 
 
 def train_predictor(predictor: nn.Module, target: nn.Module, optimizer: torch.optim.Optimizer, inputs: torch.Tensor,
@@ -561,14 +588,14 @@ def finished_episodes(unfinished: list, obs: np.ndarray, actions: np.ndarray, do
 
 def fill_buffers(buffers: list[TopKBuffer], unfinished: list[list[list]], raw_obs: np.ndarray, env_actions: np.ndarray,
                  dones: np.ndarray, episode_returns: np.ndarray) -> None:
-    """Offer each seed's buffer every episode that finished in this (steps, S, envs) rollout, with its
+    """Offer each seed's buffer every episode that finished in this (S, steps, envs) rollout, with its
     external return R (GASIL's order: the buffer takes them first, then D trains, then it gives r_im)."""
     for seed_index, buffer in enumerate(buffers):
         for env_idx in range(dones.shape[2]):
             for last_step, episode_obs, episode_actions in finished_episodes(
-                    unfinished[seed_index][env_idx], raw_obs[:, seed_index, env_idx],
-                    env_actions[:, seed_index, env_idx], dones[:, seed_index, env_idx]):
-                buffer.offer(episode_returns[last_step, seed_index, env_idx], episode_obs, episode_actions)
+                    unfinished[seed_index][env_idx], raw_obs[seed_index, :, env_idx],
+                    env_actions[seed_index, :, env_idx], dones[seed_index, :, env_idx]):
+                buffer.offer(episode_returns[seed_index, last_step, env_idx], episode_obs, episode_actions)
 
 
 class Discriminator(nn.Module):
@@ -643,13 +670,13 @@ def imitation_bonuses(disc: Discriminator, disc_optimizer: torch.optim.Optimizer
                       normalize, epochs: int, num_minibatches: int,
                       generators: list[torch.Generator]) -> tuple[np.ndarray, np.ndarray]:
     """Train each seed's D on its rollout's pairs against its buffer's, then give the raw r_im of the
-    (steps, S, envs) rollout (0 for a seed whose buffer is still empty), and D's figures (3, S)."""
-    steps, num_seeds, num_envs = raw_obs.shape[:3]
-    raw_r_im = np.zeros((steps, num_seeds, num_envs))
+    (S, steps, envs) rollout (0 for a seed whose buffer is still empty), and D's figures (3, S)."""
+    num_seeds = len(raw_obs)
+    raw_r_im = np.zeros(raw_obs.shape[:3])
     disc_figures = np.full((3, num_seeds), np.nan)
     if any(buffer.episodes for buffer in buffers):
-        policy_obs = torch.from_numpy(normalize(seed_major(raw_obs)))
-        policy_actions = torch.from_numpy(seed_major(env_actions))
+        policy_obs = torch.from_numpy(normalize(raw_obs.reshape(num_seeds, -1, raw_obs.shape[-1])))
+        policy_actions = torch.from_numpy(env_actions.reshape(num_seeds, -1, env_actions.shape[-1]))
         buffer_obs = [torch.from_numpy(normalize(buffer.obs[None], rows=slice(k, k + 1))[0]) if buffer.episodes
                       else None for k, buffer in enumerate(buffers)]
         disc_figures = train_discriminator(
@@ -657,8 +684,8 @@ def imitation_bonuses(disc: Discriminator, disc_optimizer: torch.optim.Optimizer
             [torch.from_numpy(buffer.actions) if buffer.episodes else None for buffer in buffers],
             epochs, num_minibatches, generators)
         bonus = imitation_bonus(disc, policy_obs, policy_actions).numpy().astype(np.float64)
-        raw_r_im = bonus.reshape(num_seeds, steps, num_envs).transpose(1, 0, 2).copy()
-        raw_r_im[:, [not buffer.episodes for buffer in buffers]] = 0.0  # no buffer yet, no bonus
+        raw_r_im = bonus.reshape(raw_obs.shape[:3])
+        raw_r_im[[not buffer.episodes for buffer in buffers]] = 0.0  # no buffer yet, no bonus
     return raw_r_im, disc_figures
 
 
@@ -668,26 +695,26 @@ def scale_imitation(raw_r_im: np.ndarray, imitation_scalers: list[ReturnScaler],
     r_im = raw_r_im.copy()
     for seed_index, (buffer, imitation_scaler) in enumerate(zip(buffers, imitation_scalers)):
         if buffer.episodes:
-            r_im[:, seed_index:seed_index + 1] = imitation_scaler(raw_r_im[:, seed_index:seed_index + 1],
-                                                                  terminations[:, seed_index:seed_index + 1])
+            r_im[seed_index:seed_index + 1] = imitation_scaler(raw_r_im[seed_index:seed_index + 1],
+                                                               terminations[seed_index:seed_index + 1])
     return r_im
 
 
 # ======== EE: the schedule of nu and the reward of Eq. (7) (Sec. 4) ===============================
-def scheduled_nu(step: int, schedule: str, period: int, duty: float, explore_steps: int) -> float:
-    """nu of Eq. (7) for the transition with this global step index (0 for a run's first transition)."""
-    if schedule == "interval":  # square wave (Fig. 1): explore for the first duty * period of each period
-        return 1.0 if step % period < duty * period else 0.0
-    if schedule == "first_exp":  # Fig. 2: explore, then imitate for the rest of the run
-        return 1.0 if step < explore_steps else 0.0
-    return 0.0  # not read: direct has no stages (direct_reward), and adaptive's nu is AdaptiveNu's
+class NuSchedule:
+    """nu of Eq. (7) for each seed and transition, as --schedule sets it (Sec. 4): the loop asks it once per
+    rollout (nu_for_rollout), and, after the rollout, lets it learn from what the rollout brought (update).
 
+      - interval:  a square wave (Fig. 1): nu = 1 for the first duty * period steps of each period;
+      - first_exp: nu = 1 for the first explore_steps steps, then 0 (Fig. 2);
+      - direct:    no stages (direct_reward mixes every term): nu is 0, which is not read but says that
+                   r_im is in use;
+      - adaptive:  nu decided online for each seed, from signals the agent already has (below).
+    The open-loop schedules give each transition nu at the global step index it was taken at (0 for a
+    run's first), so a stage can change inside a rollout; adaptive's nu is constant within one.
 
-class AdaptiveNu:
-    """nu of Eq. (7) decided online for each seed, from signals the agent already has (--schedule adaptive).
-
-    Each stage lasts while its own signal keeps rising, and hands over to the other stage once that
-    signal has not risen for --stall-window steps:
+    Adaptive: each stage lasts while its own signal keeps rising, and hands over to the other stage once
+    that signal has not risen for --stall-window steps:
       - exploration (nu = 1) is for finding better episodes, so its signal is the best external return in
         the top-k buffer: while exploring keeps raising it, exploration pays; once it stalls, the buffer
         holds the best the agent can find for now, and self-imitation takes over;
@@ -705,21 +732,41 @@ class AdaptiveNu:
     rollout's episodes, so nu is constant within a rollout.
     """
 
-    def __init__(self, num_seeds: int, stall_window: int):
+    def __init__(self, kind: str, num_seeds: int, period: int, duty: float, explore_steps: int, stall_window: int):
+        self.kind, self.period, self.duty, self.explore_steps = kind, period, duty, explore_steps
         self.stall_window = stall_window
-        self.nu = np.ones(num_seeds)
+        self.nu = np.ones(num_seeds)  # adaptive: each seed's stage; every run starts exploring
         self.best = np.full(num_seeds, -np.inf)  # the current stage's signal at its highest so far
         self.last_rise = np.zeros(num_seeds, dtype=np.int64)  # the step at which that was reached
         self.recent_returns = [deque(maxlen=10) for _ in range(num_seeds)]
 
+    def at(self, step: int) -> float:
+        """The open-loop schedules' nu for the transition with this global step index."""
+        if self.kind == "interval":  # square wave (Fig. 1): explore for the first duty * period of each period
+            return 1.0 if step % self.period < self.duty * self.period else 0.0
+        if self.kind == "first_exp":  # Fig. 2: explore, then imitate for the rest of the run
+            return 1.0 if step < self.explore_steps else 0.0
+        return 0.0  # direct has no stages (direct_reward)
+
+    def nu_for_rollout(self, global_step: int, num_steps: int, num_envs: int) -> np.ndarray:
+        """nu of each transition of the rollout that starts after global_step steps, (S, steps, envs)."""
+        shape = (len(self.nu), num_steps, num_envs)
+        if self.kind == "adaptive":
+            return np.broadcast_to(self.nu[:, None, None], shape).copy()
+        steps = np.array([self.at(global_step + step * num_envs) for step in range(num_steps)])
+        return np.broadcast_to(steps[None, :, None], shape).copy()
+
     def signal(self, k: int, buffer_returns: list[float]) -> float:
+        """Adaptive: what seed k's current stage is judged by."""
         if self.nu[k] == 1.0:
             return max(buffer_returns, default=-np.inf)
         return float(np.mean(self.recent_returns[k])) if self.recent_returns[k] else -np.inf
 
     def update(self, global_step: int, buffer_returns: list[list[float]], episode_returns: list[list[float]]) -> list[int]:
         """Take in one rollout (each seed's buffer returns and the returns of its episodes that ended) and
-        return the seeds that switch stage for the next rollout."""
+        return the seeds that switch stage for the next rollout: adaptive only, the others do not learn."""
+        if self.kind != "adaptive":
+            return []
         switched = []
         for k, (held, ended) in enumerate(zip(buffer_returns, episode_returns)):
             self.recent_returns[k].extend(ended)
@@ -733,6 +780,7 @@ class AdaptiveNu:
         return switched
 
     def state_dict(self, k: int) -> dict:
+        """Seed k's adaptive state (the open-loop schedules have none: nu follows from the step)."""
         return {"nu": float(self.nu[k]), "best": float(self.best[k]), "last_rise": int(self.last_rise[k]),
                 "recent_returns": list(self.recent_returns[k])}
 
@@ -740,13 +788,6 @@ class AdaptiveNu:
         for k, state in enumerate(states):
             self.nu[k], self.best[k], self.last_rise[k] = state["nu"], state["best"], state["last_rise"]
             self.recent_returns[k].extend(state["recent_returns"])
-
-
-def stage_message(nu: float, explore_mode: str) -> str:
-    """What a stage rewards, for the console."""
-    explored = {"rnd": "r_ext + r_exp (RND)", "none": "r_ext alone", "random": "r_ext, uniformly random actions"}
-    return (f"exploration stage (nu = 1): reward {explored[explore_mode]}" if nu == 1.0
-            else "self-imitation stage (nu = 0): reward r_im = -log D(s, a)")
 
 
 def interpolated_reward(r_ext: np.ndarray, r_exp: np.ndarray, r_im: np.ndarray, nu: np.ndarray, explore_mode: str,
@@ -778,12 +819,10 @@ def main() -> None:
     rngs = [np.random.default_rng(seed) for seed in seeds]  # each seed's action noise
     generators = [torch.Generator().manual_seed(seed) for seed in seeds]  # each seed's weights, then minibatches
 
-    # One vector env for all the seeds: env j of seed k is env k * num_envs + j; each seed's first films.
-    video_dirs = {k * num_envs: os.path.join(run_dir, "videos") for k, run_dir in enumerate(run_dirs)}
-    envs = make_envs(args.env, args.episodic, num_seeds * num_envs, video_dirs if args.capture_video else {},
-                     args.env_backend)
-    obs_dim = envs.single_observation_space.shape[0]
-    act_dim = envs.single_action_space.shape[0]
+    # One vector env for all the seeds, seen as (seeds, envs, ...) arrays; each seed's first env films.
+    video_dirs = [os.path.join(run_dir, "videos") for run_dir in run_dirs] if args.capture_video else []
+    envs = make_envs(args.env, args.episodic, num_seeds, num_envs, video_dirs, args.env_backend)
+    obs_dim, act_dim = envs.single_observation_space.shape[0], envs.single_action_space.shape[0]
     act_low, act_high = envs.single_action_space.low, envs.single_action_space.high
 
     agent = Agent(obs_dim, act_dim, generators)
@@ -798,7 +837,7 @@ def main() -> None:
     disc_params, disc_grad = flatten_parameters(disc)
     disc_optimizer = torch.optim.Adam(disc_params, lr=args.disc_lr, fused=True)
     buffers = [TopKBuffer(args.buffer_size) for _ in seeds]
-    adaptive = AdaptiveNu(num_seeds, args.stall_window) if args.schedule == "adaptive" else None
+    nu_schedule = NuSchedule(args.schedule, num_seeds, args.period, args.duty, args.explore_steps, args.stall_window)
     unfinished = [[[] for _ in range(num_envs)] for _ in seeds]  # per seed and env, the pieces of its open episode
 
     # Observation normalisation (CleanRL's NormalizeObservation + clip to [-10, 10]). MuJoCo state
@@ -814,10 +853,13 @@ def main() -> None:
     exploration_scaler = ReturnScaler(num_seeds, num_envs, args.gamma)
     imitation_scalers = [ReturnScaler(1, num_envs, args.gamma) for _ in seeds]
 
-    rollout_shape = (args.num_steps, num_seeds, num_envs)
+    # The rollout, laid out as the update reads it: seed k's transitions in row k, in time order.
+    rollout_shape = (num_seeds, args.num_steps, num_envs)
     obs_buf = np.zeros((*rollout_shape, obs_dim), dtype=np.float32)
     actions_buf = np.zeros((*rollout_shape, act_dim), dtype=np.float32)
-    rewards_buf = np.zeros(rollout_shape)
+    # r_ext stored step after step in memory (a transposed view): ReturnScaler's statistics sum in memory
+    # order, and this is the order they have summed in since before the buffers were seed-major.
+    rewards_buf = np.zeros((args.num_steps, num_seeds, num_envs)).transpose(1, 0, 2)
     dones_buf = np.zeros(rollout_shape, dtype=bool)
     terminations_buf = np.zeros(rollout_shape, dtype=bool)  # true ends only, for the reward scalers (as CleanRL's)
     # Steps whose value target bootstraps from the value of the episode's last observation.
@@ -831,10 +873,7 @@ def main() -> None:
     episode_return_buf = np.zeros(rollout_shape)  # R = sum r_ext, at each episode's last step
     # s' of each step, unnormalised, for the bonus: at an episode's end its last observation, not the reset one.
     next_raw_obs_buf = np.zeros((*rollout_shape, obs_dim))
-    nu_buf = np.zeros(rollout_shape)  # nu of Eq. (7) for each transition
-    policy_acted_buf = np.ones(rollout_shape, dtype=bool)  # False: a random-mode action
 
-    global_step, first_iteration = 0, 1
     if checkpoints:  # everything but the envs, which start fresh episodes (the open ones are dropped)
         with checkpoint_fit(args.resume):
             restore_ppo(checkpoints, agent, optimizer, seed_params, obs_rms, reward_scaler.return_rms, generators, rngs)
@@ -843,10 +882,8 @@ def main() -> None:
             restore_gasil(checkpoints, disc, disc_optimizer, disc_params, buffers)
             for scaler, checkpoint in zip(imitation_scalers, checkpoints):
                 scaler.return_rms.load_state_dicts([checkpoint["imitation_rms"]])
-            if adaptive:
-                adaptive.load_state_dicts([checkpoint["adaptive_nu"] for checkpoint in checkpoints])
-        global_step, first_iteration = checkpoints[0]["global_step"], checkpoints[0]["iteration"] + 1
-        print(f"resuming {' '.join(run_dirs)} at step {global_step}", flush=True)
+            restore_nu(checkpoints, nu_schedule)
+    global_step, first_iteration = resume_point(checkpoints, run_dirs)
 
     writers, run_provenance = open_writers(run_dirs, vars(args), seeds, global_step, resumed=checkpoints is not None)
     stop_signals = catch_stop_signals()
@@ -854,21 +891,17 @@ def main() -> None:
     start_step, start_time = global_step, time.time()
     last_print = start_time
     recent_returns = [deque(maxlen=10) for _ in seeds]
-    raw_obs, _ = envs.reset(seed=[seed + global_step + env_idx for seed in seeds for env_idx in range(num_envs)])
-    raw_obs = raw_obs.reshape(num_seeds, num_envs, obs_dim)
+    raw_obs = envs.reset([seed + global_step for seed in seeds])
     obs_rms.update(raw_obs)
     next_obs = normalize(raw_obs)
 
-    nu_at = partial(scheduled_nu, schedule=args.schedule, period=args.period, duty=args.duty,
-                    explore_steps=args.explore_steps)
-    stage = None
-    if adaptive:
-        for seed, nu in zip(seeds, adaptive.nu):
-            print(f"step {global_step}: seed {seed}: {stage_message(nu, args.explore_mode)}", flush=True)
+    nu_buf = None
     for iteration in range(first_iteration, num_iterations + 1):
-        if args.schedule in ("interval", "first_exp") and nu_at(global_step) != stage:  # say what this stage rewards
-            stage = nu_at(global_step)
-            print(f"step {global_step}: {stage_message(stage, args.explore_mode)}", flush=True)
+        # nu of Eq. (7) for each transition of this rollout (see NuSchedule), and where it has random mode's
+        # uniformly random actions ("random exp", Fig. 4) instead of the policy's
+        previous_nu, nu_buf = nu_buf, nu_schedule.nu_for_rollout(global_step, args.num_steps, num_envs)
+        policy_acts = (args.explore_mode != "random") | (nu_buf != 1.0)
+        announce_stage(nu_schedule, nu_buf, previous_nu, seeds, global_step, args.explore_mode)
         if args.anneal_lr:
             optimizer.param_groups[0]["lr"] = (1.0 - (iteration - 1.0) / num_iterations) * args.learning_rate
         actor = agent.numpy_actor()
@@ -876,42 +909,26 @@ def main() -> None:
 
         # The rollout
         for step in range(args.num_steps):
-            # nu of each seed's transition: adaptive's per seed, or the schedule's at the steps taken before it
-            nu_buf[step] = adaptive.nu[:, None] if adaptive else nu_at(global_step)
             global_step += num_envs
-            obs_buf[step] = next_obs
-            raw_obs_buf[step] = raw_obs
+            obs_buf[:, step] = next_obs
+            raw_obs_buf[:, step] = raw_obs
             action = sample_action(actor, next_obs, rngs)
-            policy_acted_buf[step] = (args.explore_mode != "random") | (nu_buf[step] != 1.0)
-            for k in np.flatnonzero(~policy_acted_buf[step, :, 0]):  # "random exp" (Fig. 4): uniform actions while exploring
+            for k in np.flatnonzero(~policy_acts[:, step, 0]):
                 action[k] = rngs[k].uniform(act_low, act_high, (num_envs, act_dim))
-            actions_buf[step] = action  # stored unclipped: the log-prob is of what the policy sampled
-            env_actions_buf[step] = np.clip(action, act_low, act_high)
-            raw_obs, reward, terminations, truncations, infos = envs.step(
-                env_actions_buf[step].reshape(num_seeds * num_envs, act_dim))
-            rewards_buf[step] = reward.reshape(num_seeds, num_envs)
-            dones_buf[step] = (terminations | truncations).reshape(num_seeds, num_envs)
-            terminations_buf[step] = terminations.reshape(num_seeds, num_envs)
-            raw_obs = raw_obs.reshape(num_seeds, num_envs, obs_dim)
-            next_raw_obs_buf[step] = raw_obs
+            actions_buf[:, step] = action  # stored unclipped: the log-prob is of what the policy sampled
+            env_actions_buf[:, step] = np.clip(action, act_low, act_high)
+            raw_obs, rewards_buf[:, step], terminations, truncations, infos = envs.step(env_actions_buf[:, step])
+            dones_buf[:, step], terminations_buf[:, step] = terminations | truncations, terminations
+            next_raw_obs_buf[:, step] = infos["last_obs"]
             obs_rms.update(raw_obs)
             next_obs = normalize(raw_obs)
 
-            if dones_buf[step].any():
-                for env_idx in np.flatnonzero(dones_buf[step]):  # (seed, env) in row-major order, as in envs
-                    next_raw_obs_buf[step].reshape(-1, obs_dim)[env_idx] = infos["final_obs"][env_idx]
-                bootstrap_buf[step] = truncation_bootstraps(terminations, truncations,
-                                                            args.episodic).reshape(num_seeds, num_envs)
-                if bootstrap_buf[step].any():
-                    final_obs = np.stack([obs if obs is not None else np.zeros(obs_dim) for obs in infos["final_obs"]])
-                    final_obs_buf[step] = normalize(final_obs.reshape(num_seeds, num_envs, obs_dim))
-                episode = infos["final_info"]["episode"]
-                for env_idx in np.flatnonzero(infos["final_info"]["_episode"]):
-                    seed_index = env_idx // num_envs
-                    episode_return_buf[step, seed_index, env_idx % num_envs] = episode["r"][env_idx]
-                    recent_returns[seed_index].append(float(episode["r"][env_idx]))
-                    writers[seed_index].add_scalar("charts/episodic_return", episode["r"][env_idx], global_step)
-                    writers[seed_index].add_scalar("charts/episodic_length", episode["l"][env_idx], global_step)
+            if "ended" in infos:
+                bootstrap_buf[:, step] = truncation_bootstraps(terminations, truncations, args.episodic)
+                if bootstrap_buf[:, step].any():
+                    final_obs_buf[:, step] = normalize(infos["last_obs"])
+                episode_return_buf[:, step] = infos["episode_return"]
+                log_episodes(writers, recent_returns, infos, global_step)
 
         # The bonuses. r_exp of the whole rollout in one batch (as in ppo_rnd.py); the predictor trains in
         # both stages, so that the bonus is current when exploration resumes.
@@ -921,23 +938,15 @@ def main() -> None:
         # trains (in both stages, so that it tracks the current policy), then it gives the bonus.
         was_empty = [not buffer.episodes for buffer in buffers]
         fill_buffers(buffers, unfinished, raw_obs_buf, env_actions_buf, dones_buf, episode_return_buf)
-        for k, (seed, buffer, empty_before) in enumerate(zip(seeds, buffers, was_empty)):
-            if not buffer.episodes and iteration == 1:
-                print(f"seed {seed}: buffer empty: no imitation bonus and no discriminator training until an episode ends")
-            elif buffer.episodes and empty_before:
-                in_use = args.schedule == "direct" or nu_buf[-1, k, 0] == 0.0
-                print(f"step {global_step}: seed {seed}'s buffer holds its first episode; D trains on it"
-                      + ("; imitation bonus on" if in_use else ", but r_im is not used in the exploration stage"))
+        announce_buffers(seeds, buffers, was_empty, iteration, global_step, imitating=nu_buf[:, -1, 0] == 0.0)
         raw_r_im, disc_figures = imitation_bonuses(disc, disc_optimizer, disc_params, disc_grad, buffers, raw_obs_buf,
                                                    env_actions_buf, normalize, args.disc_epochs,
                                                    args.disc_num_minibatches, generators)
         r_im = scale_imitation(raw_r_im, imitation_scalers, buffers, terminations_buf)
-        if adaptive:  # the next rollout's nu, from what this one brought (see AdaptiveNu)
-            ended = [episode_return_buf[:, k][dones_buf[:, k]].tolist() for k in range(num_seeds)]
-            for k in adaptive.update(global_step, [buffer.returns for buffer in buffers], ended):
-                stalled = "the buffer's best return" if adaptive.nu[k] == 0.0 else "the policy's recent return"
-                print(f"step {global_step}: seed {seeds[k]}: {stalled} has not risen for {args.stall_window} steps: "
-                      f"{stage_message(adaptive.nu[k], args.explore_mode)}", flush=True)
+        # What this rollout brought, for the next rollout's nu (adaptive only: see NuSchedule)
+        ended = [returns_k[dones_k].tolist() for returns_k, dones_k in zip(episode_return_buf, dones_buf)]
+        switched = nu_schedule.update(global_step, [buffer.returns for buffer in buffers], ended)
+        announce_switches(nu_schedule, switched, seeds, global_step, args.explore_mode)
 
         # The reward: Eq. (7) (or Sec. 5.4's direct mix) of r_ext, r_exp and r_im, each divided by the running
         # std of its own discounted return, so that the terms it adds have one scale
@@ -949,81 +958,48 @@ def main() -> None:
 
         # --- values and advantages ---
         # Values and log-probs of the whole rollout in one batch, from the networks that acted; each
-        # seed's batch is its (steps x envs) transitions in time order.
-        b_obs = torch.from_numpy(seed_major(obs_buf))
-        b_actions = torch.from_numpy(seed_major(actions_buf))
+        # seed's batch is its row of the buffers: its (steps x envs) transitions in time order.
+        b_obs, b_actions = torch.from_numpy(obs_buf).flatten(1, 2), torch.from_numpy(actions_buf).flatten(1, 2)
         with torch.no_grad():
             b_logprobs = agent.log_prob(b_obs, b_actions)
-            values = agent.get_value(b_obs).numpy().reshape(num_seeds, args.num_steps, num_envs)
-            values = values.transpose(1, 0, 2).astype(np.float64)
+            values = agent.get_value(b_obs).numpy().reshape(rollout_shape).astype(np.float64)
             next_value = agent.get_value(torch.from_numpy(next_obs)).numpy().astype(np.float64)
             if bootstrap_buf.any():
-                final_values = agent.get_value(torch.from_numpy(seed_major(final_obs_buf))).numpy()
-                final_values = final_values.reshape(num_seeds, args.num_steps, num_envs).transpose(1, 0, 2)
+                final_values = agent.get_value(torch.from_numpy(final_obs_buf).flatten(1, 2)).numpy().reshape(rollout_shape)
                 rewards[bootstrap_buf] += args.gamma * final_values[bootstrap_buf]
 
         advantages = compute_advantages(rewards, values, next_value, dones_buf, args.gamma, args.gae_lambda)
         check_finite("advantages", advantages, global_step)
         returns = advantages + values
-
-        b_advantages = torch.from_numpy(seed_major(advantages).astype(np.float32))
-        b_returns = torch.from_numpy(seed_major(returns).astype(np.float32))
-        b_values = torch.from_numpy(seed_major(values).astype(np.float32))
+        b_advantages, b_returns, b_values = (torch.from_numpy(x.astype(np.float32)).flatten(1, 2)
+                                             for x in (advantages, returns, values))
         # ---
 
         # The PPO update trains only on the transitions the policy chose (random mode's random actions are
         # left out: see the module docstring); the stage, and so this set, is the same for every seed.
-        trained_idx = torch.from_numpy(np.flatnonzero(policy_acted_buf[:, 0].reshape(-1)))
+        trained_idx = torch.from_numpy(np.flatnonzero(policy_acts[0]))
         minibatch_size = len(trained_idx) // args.num_minibatches
         num_epochs = args.update_epochs if minibatch_size else 0  # none if every action was random
 
         # --- ppo update ---
-        # Optimise the clipped surrogate L^CLIP and the clipped value loss of the PPO paper; each seed's
-        # loss is its own mean over its own minibatch, and their sum gives each seed its own gradient.
+        # Epochs of minibatch steps on ppo_loss; the sum of the seeds' losses gives each seed its own gradient.
         each_seed = torch.arange(num_seeds).unsqueeze(1)  # indexes (S, batch) with perm
-        updating, all_updating = torch.ones(num_seeds, dtype=torch.bool), True  # False once a seed's target-KL stop is hit
+        updating = torch.ones(num_seeds, dtype=torch.bool)  # False once a seed's target-KL stop is hit
         clipped_fraction, epochs_done = torch.zeros(num_seeds), torch.zeros(num_seeds)
         logged = {}  # each seed's figures of the last minibatch it trained on, as CleanRL logs them
         for _ in range(num_epochs):
             # Shuffle once per epoch; the minibatches are then contiguous slices (views, no copies).
             perm = trained_idx[torch.stack([torch.randperm(len(trained_idx), generator=generator) for generator in generators])]
-            e_obs, e_actions, e_logprobs = b_obs[each_seed, perm], b_actions[each_seed, perm], b_logprobs[each_seed, perm]
-            e_advantages, e_returns, e_values = (b_advantages[each_seed, perm], b_returns[each_seed, perm],
-                                                 b_values[each_seed, perm])
+            shuffled = [batch[each_seed, perm] for batch in (b_obs, b_actions, b_logprobs, b_advantages, b_returns, b_values)]
             ratios = []  # detached, for the clip fraction, counted once per epoch
             for start in range(0, minibatch_size * args.num_minibatches, minibatch_size):
                 mb = slice(start, start + minibatch_size)
-                logratio = agent.log_prob(e_obs[:, mb], e_actions[:, mb]) - e_logprobs[:, mb]
-                ratio = logratio.exp()
+                loss, pg_loss, v_loss, entropy, logratio, ratio = ppo_loss(agent, *(batch[:, mb] for batch in shuffled), args)
                 ratios.append(ratio.detach())
-
-                mb_advantages = e_advantages[:, mb]
-                if args.norm_adv:
-                    mb_advantages = ((mb_advantages - mb_advantages.mean(1, keepdim=True))
-                                     / (mb_advantages.std(1, keepdim=True) + 1e-8))
-                pg_loss = torch.max(-mb_advantages * ratio,
-                                    -mb_advantages * torch.clamp(ratio, 1 - args.clip_coef, 1 + args.clip_coef)).mean(1)
-
-                new_value = agent.get_value(e_obs[:, mb])
-                if args.clip_vloss:
-                    v_clipped = e_values[:, mb] + torch.clamp(new_value - e_values[:, mb], -args.clip_coef, args.clip_coef)
-                    v_loss = 0.5 * torch.max((new_value - e_returns[:, mb]).pow(2),
-                                             (v_clipped - e_returns[:, mb]).pow(2)).mean(1)
-                else:
-                    v_loss = 0.5 * (new_value - e_returns[:, mb]).pow(2).mean(1)
-
-                entropy = agent.entropy()
-                loss = pg_loss - args.ent_coef * entropy + args.vf_coef * v_loss
                 flat_grad.zero_()
                 loss.sum().backward()
                 clip_grad_norms(flat_grad, args.max_grad_norm)
-                if not all_updating:  # Adam skips a seed whose target-KL stop was hit
-                    for seed_param, seed_updating in zip(seed_params, updating.tolist()):
-                        seed_param.grad = seed_param.grad if seed_updating else None
-                optimizer.step()
-                if not all_updating:
-                    for seed_param, grad_row in zip(seed_params, flat_grad):
-                        seed_param.grad = grad_row
+                step_seeds(optimizer, seed_params, flat_grad, updating)
 
             with torch.no_grad():  # of the epoch's last minibatch, as CleanRL logs and checks it
                 approx_kl = ((ratio - 1) - logratio).mean(1)  # http://joschu.net/blog/kl-approx.html
@@ -1034,7 +1010,6 @@ def main() -> None:
                 epochs_done += updating
             if args.target_kl is not None:
                 updating &= logged["approx_kl"] <= args.target_kl
-                all_updating = bool(updating.all())
                 if not updating.any():
                     break
         # ---
@@ -1050,15 +1025,7 @@ def main() -> None:
         log_ppo_update(writers, global_step, optimizer.param_groups[0]["lr"], logged, clipped_fraction, epochs_done,
                        returns, values, sps)
         log_rnd(writers, global_step, raw_r_exp, r_exp, rnd_loss)
-        if args.schedule != "direct":  # direct has no stages
-            for seed_index, writer in enumerate(writers):  # the rollout's fraction of exploration
-                writer.add_scalar("charts/nu", nu_buf[:, seed_index].mean(), global_step)
-        if adaptive:  # what it switches on: the stage's signal, and how long since it last rose
-            for k, writer in enumerate(writers):
-                signal_value = adaptive.signal(k, buffers[k].returns)
-                if np.isfinite(signal_value):
-                    writer.add_scalar("charts/nu_signal", signal_value, global_step)
-                writer.add_scalar("charts/nu_steps_since_rise", global_step - adaptive.last_rise[k], global_step)
+        log_nu(writers, global_step, nu_schedule, nu_buf, buffers)
         log_gasil(writers, global_step, buffers, disc_figures, raw_r_im)
         for writer in writers:
             writer.flush()  # an interrupted run keeps every finished iteration's curve
@@ -1070,11 +1037,10 @@ def main() -> None:
                 "exploration_rms": exploration_scaler.return_rms.state_dict(k),
                 **gasil_state(k, disc, disc_optimizer, disc_params, buffers[k]),
                 "imitation_rms": imitation_scalers[k].return_rms.state_dict(0),
-                **({"adaptive_nu": adaptive.state_dict(k)} if adaptive else {})}
+                **nu_state(k, nu_schedule)}
                 for k in range(num_seeds)])
-        if time.time() - last_print >= 10 or iteration in (1, num_iterations):
-            last_print = time.time()
-            print_progress(global_step, args.total_timesteps, recent_returns, sps)
+        last_print = print_progress(last_print, iteration, num_iterations, global_step, args.total_timesteps,
+                                    recent_returns, sps)
         if iteration < num_iterations:
             stop_if_signalled(stop_signals, envs, global_step, run_dirs)
 
@@ -1082,12 +1048,7 @@ def main() -> None:
 
     # CleanRL's evaluation after training: deterministic episodes of each seed's final policy
     if args.eval_episodes:
-        for seed, writer, returns in zip(seeds, writers, evaluate(agent, normalize, args.env, args.episodic,
-                                                                   args.eval_episodes)):
-            for idx, episodic_return in enumerate(returns):
-                writer.add_scalar("eval/episodic_return", episodic_return, idx)
-            print(f"eval: seed {seed}: return {np.mean(returns):.1f} ± {np.std(returns):.1f} over {len(returns)} "
-                  "episodes (mean action, frozen observation statistics)", flush=True)
+        log_evaluation(writers, seeds, evaluate(agent, normalize, args.env, args.episodic, args.eval_episodes))
     for writer in writers:
         writer.close()
 
@@ -1272,9 +1233,9 @@ def log_ppo_update(writers: list[SummaryWriter], global_step: int, learning_rate
                    values: np.ndarray, sps: int) -> None:
     """The update's figures under CleanRL's tags, per seed (its losses only if its policy was updated)."""
     for seed_index, writer in enumerate(writers):
-        var_returns = np.var(returns[:, seed_index])
+        var_returns = np.var(returns[seed_index])
         explained_var = (np.nan if var_returns == 0 else
-                         1 - np.var(returns[:, seed_index] - values[:, seed_index]) / var_returns)
+                         1 - np.var(returns[seed_index] - values[seed_index]) / var_returns)
         writer.add_scalar("charts/learning_rate", learning_rate, global_step)
         if logged:
             for name in ("value_loss", "policy_loss", "entropy", "approx_kl"):
@@ -1287,8 +1248,8 @@ def log_ppo_update(writers: list[SummaryWriter], global_step: int, learning_rate
 def log_rnd(writers: list[SummaryWriter], global_step: int, raw_r_exp: np.ndarray, r_exp: np.ndarray,
             rnd_loss: np.ndarray) -> None:
     for seed_index, writer in enumerate(writers):
-        writer.add_scalar("charts/intrinsic_reward_raw", raw_r_exp[:, seed_index].mean(), global_step)
-        writer.add_scalar("charts/intrinsic_reward", r_exp[:, seed_index].mean(), global_step)
+        writer.add_scalar("charts/intrinsic_reward_raw", raw_r_exp[seed_index].mean(), global_step)
+        writer.add_scalar("charts/intrinsic_reward", r_exp[seed_index].mean(), global_step)
         writer.add_scalar("losses/rnd_loss", rnd_loss[seed_index], global_step)
 
 
@@ -1302,22 +1263,99 @@ def log_gasil(writers: list[SummaryWriter], global_step: int, buffers: list[TopK
             writer.add_scalar("charts/buffer_return_min", min(buffer.returns), global_step)
             writer.add_scalar("charts/buffer_return_max", max(buffer.returns), global_step)
         writer.add_scalar("charts/buffer_size", len(buffer.episodes), global_step)
-        writer.add_scalar("charts/imitation_reward", raw_r_im[:, seed_index].mean(), global_step)
+        writer.add_scalar("charts/imitation_reward", raw_r_im[seed_index].mean(), global_step)
 
 
-def print_progress(global_step: int, total_timesteps: int, recent_returns: list[deque], sps: int) -> None:
+def log_nu(writers: list[SummaryWriter], global_step: int, nu_schedule: NuSchedule, nu: np.ndarray,
+           buffers: list[TopKBuffer]) -> None:
+    """The rollout's fraction of exploration (direct has no stages); adaptive's, what it switches on: the
+    stage's signal, and how long since it last rose."""
+    if nu_schedule.kind == "direct":
+        return
+    for k, writer in enumerate(writers):
+        writer.add_scalar("charts/nu", nu[k].mean(), global_step)
+        if nu_schedule.kind == "adaptive":
+            signal_value = nu_schedule.signal(k, buffers[k].returns)
+            if np.isfinite(signal_value):
+                writer.add_scalar("charts/nu_signal", signal_value, global_step)
+            writer.add_scalar("charts/nu_steps_since_rise", global_step - nu_schedule.last_rise[k], global_step)
+
+
+def stage_message(nu: float, explore_mode: str) -> str:
+    """What a stage rewards, for the console."""
+    explored = {"rnd": "r_ext + r_exp (RND)", "none": "r_ext alone", "random": "r_ext, uniformly random actions"}
+    return (f"exploration stage (nu = 1): reward {explored[explore_mode]}" if nu == 1.0
+            else "self-imitation stage (nu = 0): reward r_im = -log D(s, a)")
+
+
+def announce_stage(nu_schedule: NuSchedule, nu: np.ndarray, previous_nu: np.ndarray | None, seeds: list[int],
+                   global_step: int, explore_mode: str) -> None:
+    """Say what the stage rewards at a rollout's start: adaptive's stage of each seed when the process starts
+    (announce_switches says its switches); an open-loop schedule's when it starts, and when its stage at a
+    rollout's start differs from the one at the previous rollout's start; direct has no stages."""
+    if nu_schedule.kind == "adaptive" and previous_nu is None:
+        for seed, seed_nu in zip(seeds, nu[0, :, 0]):
+            print(f"step {global_step}: seed {seed}: {stage_message(seed_nu, explore_mode)}", flush=True)
+    elif nu_schedule.kind in ("interval", "first_exp") and (previous_nu is None or nu[0, 0, 0] != previous_nu[0, 0, 0]):
+        print(f"step {global_step}: {stage_message(nu[0, 0, 0], explore_mode)}", flush=True)
+
+
+def announce_switches(nu_schedule: NuSchedule, switched: list[int], seeds: list[int], global_step: int,
+                      explore_mode: str) -> None:
+    """Say each adaptive switch, with its reason."""
+    for k in switched:
+        stalled = "the buffer's best return" if nu_schedule.nu[k] == 0.0 else "the policy's recent return"
+        print(f"step {global_step}: seed {seeds[k]}: {stalled} has not risen for {nu_schedule.stall_window} steps: "
+              f"{stage_message(nu_schedule.nu[k], explore_mode)}", flush=True)
+
+
+def announce_buffers(seeds: list[int], buffers: list[TopKBuffer], was_empty: list[bool], iteration: int,
+                     global_step: int, imitating: np.ndarray) -> None:
+    """Say when a seed's buffer is still empty after the first rollout, and when it takes its first episode
+    (and whether its r_im is in use: imitating[k], seed k's stage at the rollout's end)."""
+    for seed, buffer, empty_before, in_use in zip(seeds, buffers, was_empty, imitating):
+        if not buffer.episodes and iteration == 1:
+            print(f"seed {seed}: buffer empty: no imitation bonus and no discriminator training until an episode ends")
+        elif buffer.episodes and empty_before:
+            print(f"step {global_step}: seed {seed}'s buffer holds its first episode; D trains on it"
+                  + ("; imitation bonus on" if in_use else ", but r_im is not used in the exploration stage"))
+
+
+def log_episodes(writers: list[SummaryWriter], recent_returns: list[deque], infos: dict, global_step: int) -> None:
+    """Each episode that ended at this step, in its seed's run: its dense return and length."""
+    for k, j in zip(*infos["ended"].nonzero()):
+        recent_returns[k].append(float(infos["episode_return"][k, j]))
+        writers[k].add_scalar("charts/episodic_return", infos["episode_return"][k, j], global_step)
+        writers[k].add_scalar("charts/episodic_length", infos["episode_length"][k, j], global_step)
+
+
+def print_progress(last_print: float, iteration: int, num_iterations: int, global_step: int, total_timesteps: int,
+                   recent_returns: list[deque], sps: int) -> float:
+    """A progress line at the first and last iteration and every 10 s between; returns when it last printed."""
+    if time.time() - last_print < 10 and iteration not in (1, num_iterations):
+        return last_print
     mean_return = " ".join(f"{np.mean(r):9.1f}" if r else "      n/a" for r in recent_returns)
     eta = (total_timesteps - global_step) / max(sps, 1)
     print(f"step {global_step:>9}/{total_timesteps}  return(last 10) {mean_return}  "
           f"SPS {sps:5d}  ETA {eta / 60:6.1f} min", flush=True)
+    return time.time()
 
 
-def stop_if_signalled(stop_signals: list[str], envs: gym.vector.VectorEnv, global_step: int, run_dirs: list[str]) -> None:
+def stop_if_signalled(stop_signals: list[str], envs: SeedEnvs, global_step: int, run_dirs: list[str]) -> None:
     """Stop after a stop signal's checkpoint, saying how to continue."""
     if stop_signals:
         envs.close()
         sys.exit(f"error: stopped by {stop_signals[0]} at step {global_step}, its checkpoint written: continue "
                  f"with --resume {run_dirs[0]}")
+
+
+def log_evaluation(writers: list[SummaryWriter], seeds: list[int], seed_returns: list[list[float]]) -> None:
+    """Each seed's evaluation returns, as eval/episodic_return against the episode's index, and its summary."""
+    for seed, writer, returns in zip(seeds, writers, seed_returns):
+        for idx, episodic_return in enumerate(returns):
+            writer.add_scalar("eval/episodic_return", episodic_return, idx)
+        print(f"eval: seed {seed}: return {np.mean(returns):.1f} ± {np.std(returns):.1f} over {len(returns)} "
+              "episodes (mean action, frozen observation statistics)", flush=True)
 
 
 def evaluate(agent: Agent, normalize, env_id: str, episodic: bool, episodes: int) -> list[list[float]]:
@@ -1342,6 +1380,15 @@ def evaluate(agent: Agent, normalize, env_id: str, episodic: bool, episodes: int
         env.close()
         seed_returns.append(returns)
     return seed_returns
+
+
+def resume_point(checkpoints: list[dict] | None, run_dirs: list[str]) -> tuple[int, int]:
+    """The global step and the first iteration to run: a new run's, or after a resumed run's checkpoint."""
+    if not checkpoints:
+        return 0, 1
+    global_step = checkpoints[0]["global_step"]
+    print(f"resuming {' '.join(run_dirs)} at step {global_step}", flush=True)
+    return global_step, checkpoints[0]["iteration"] + 1
 
 
 def run_state(script: str, flags: dict, run_dirs: list[str], run_provenance: dict, wandb_id: str | None, seed: int,
@@ -1403,6 +1450,16 @@ def restore_rnd(checkpoints: list[dict], rnd_predictor: SeedMLP, rnd_target: See
     rnd_target.load_state_dict(stacked_rows([checkpoint["rnd_target"] for checkpoint in checkpoints]))
     restore_optimizer(rnd_optimizer, rnd_params, [checkpoint["rnd_optimizer"] for checkpoint in checkpoints])
     rnd_obs_rms.load_state_dicts([checkpoint["rnd_obs_rms"] for checkpoint in checkpoints])
+
+
+def nu_state(k: int, nu_schedule: NuSchedule) -> dict:
+    """Seed k's adaptive nu, which a resumed run goes on from; the open-loop schedules' follows from the step."""
+    return {"adaptive_nu": nu_schedule.state_dict(k)} if nu_schedule.kind == "adaptive" else {}
+
+
+def restore_nu(checkpoints: list[dict], nu_schedule: NuSchedule) -> None:
+    if nu_schedule.kind == "adaptive":
+        nu_schedule.load_state_dicts([checkpoint["adaptive_nu"] for checkpoint in checkpoints])
 
 
 def gasil_state(k: int, disc: Discriminator, disc_optimizer: torch.optim.Optimizer, disc_params: list[nn.Parameter],

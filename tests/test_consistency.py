@@ -23,8 +23,8 @@ BELONGS = {
     **dict.fromkeys(("TopKBuffer", "finished_episodes", "fill_buffers", "Discriminator", "imitation_bonus",
                      "train_discriminator", "imitation_bonuses", "scale_imitation", "gasil_state", "restore_gasil",
                      "log_gasil"), GASIL),
-    **dict.fromkeys(("scheduled_nu", "AdaptiveNu", "stage_message", "interpolated_reward", "direct_reward"),
-                    ("ee_ppo.py",)),
+    **dict.fromkeys(("NuSchedule", "stage_message", "interpolated_reward", "direct_reward", "log_nu", "announce_stage",
+                     "announce_switches", "announce_buffers", "nu_state", "restore_nu"), ("ee_ppo.py",)),
 }
 SHARED_REGIONS = {"values and advantages": SCRIPTS, "ppo update": SCRIPTS}
 REGION = re.compile(r"^[ ]*# --- (?P<name>[^\n]+) ---\n(?P<body>.*?)^[ ]*# ---\n", re.M | re.S)
@@ -82,4 +82,4 @@ def test_the_checker_sees_a_difference():
     # The checks above would pass trivially if the extraction found nothing; a changed copy must differ.
     region = REGIONS["ppo.py"]["ppo update"]
     assert region.replace("clip_coef", "clip_coeff") != REGIONS["ee_ppo.py"]["ppo update"]
-    assert "optimizer.step()" in region and "compute_advantages(" in REGIONS["ppo.py"]["values and advantages"]
+    assert "step_seeds(optimizer" in region and "compute_advantages(" in REGIONS["ppo.py"]["values and advantages"]
