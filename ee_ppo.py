@@ -91,10 +91,10 @@ class Args:
     capture_video: bool = False
     """record videos of each seed's first env (CleanRL's schedule: episodes 0, 1, 8, 27, ..., 1000, then every
     1000th) into its run directory's videos/ (needs moviepy and offscreen OpenGL, e.g. MUJOCO_GL=egl)"""
-    env_backend: Literal["auto", "envpool", "gymnasium"] = "auto"
-    """what steps the envs: envpool (the same MuJoCo tasks stepped in C++, less Python per step) or
-    Gymnasium's SyncVectorEnv; auto takes envpool where it is installed and has the task, and Gymnasium
-    with --capture-video (envpool does not render). Evaluation always runs on Gymnasium's own task."""
+    env_backend: Literal["gymnasium", "envpool"] = "gymnasium"
+    """what steps the envs: Gymnasium's SyncVectorEnv, or envpool (the same MuJoCo tasks stepped in C++;
+    pip install envpool; no --capture-video). On the project's machine envpool paid only on Hopper's 5-seed
+    processes and slowed a 1-seed one (docs/speed.md). Evaluation always runs on Gymnasium's own task."""
     eval_episodes: int = 10
     """after training, this many deterministic episodes per seed (mean action, frozen observation
     statistics), logged as eval/episodic_return; 0 skips them"""
@@ -1135,10 +1135,8 @@ def start_run(script: str) -> tuple[Args, list[int], list[str], list[dict] | Non
         run_dirs, checkpoints = load_checkpoints(args.resume, script)
         args = resumed_args(args, checkpoints[0], given_flags(sys.argv[1:]))
     check_args(args)
-    if args.env_backend == "auto":  # resolved before anything is saved: the run's flags say what stepped it
-        args.env_backend = "envpool" if not args.capture_video and envpool_has(args.env) else "gymnasium"
-    elif args.env_backend == "envpool" and args.capture_video:
-        sys.exit("error: --capture-video needs --env-backend gymnasium or auto: envpool does not render")
+    if args.env_backend == "envpool" and args.capture_video:
+        sys.exit("error: --capture-video needs --env-backend gymnasium: envpool does not render")
     elif args.env_backend == "envpool" and not envpool_has(args.env):
         sys.exit(f"error: --env-backend envpool: envpool is not installed or lacks {args.env} (pip install envpool, "
                  "or --env-backend gymnasium)")
@@ -1574,8 +1572,7 @@ def resumed_args(given: Args, checkpoint: dict, written: set[str]) -> Args:
     run: continuing with other flags (another env, say) would silently be another experiment. A flag
     counts as given if it was written on the command line (even with its default value) or differs
     from its default."""
-    # A run made before the envpool backend existed stepped Gymnasium's envs, and goes on doing so.
-    saved = Args(**{"env_backend": "gymnasium", **checkpoint["args"], **{name: getattr(given, name) for name in RESUME_MAY_CHANGE}})
+    saved = Args(**{**checkpoint["args"], **{name: getattr(given, name) for name in RESUME_MAY_CHANGE}})
     defaults = Args()
     for name, value in vars(given).items():
         if (name in written or value != getattr(defaults, name)) and value != getattr(saved, name):

@@ -42,7 +42,7 @@ BAD_INPUTS = [
     ("ppo", ["--num-steps", "many"], "--num-steps"),
     ("ppo", ["--bogus-flag", "3"], "unrecognized arguments: --bogus-flag 3"),
     ("ppo", ["--env-backend", "jax"], "--env-backend"),
-    ("ppo", ["--env-backend", "envpool", "--capture-video"], "--capture-video needs --env-backend gymnasium or auto"),
+    ("ppo", ["--env-backend", "envpool", "--capture-video"], "--capture-video needs --env-backend gymnasium"),
     ("ppo", ["--env-backend", "envpool", "--env", "Hopper-v2"], "envpool is not installed or lacks Hopper-v2"),
     ("ppo_rnd", ["--rnd-coef", "-1"], "--rnd-coef must be >= 0, got -1.0"),
     ("ppo_rnd", ["--rnd-lr", "0"], "--rnd-lr must be > 0, got 0.0"),

@@ -143,13 +143,13 @@ SHORT = ["--env", "Hopper-v5", "--total-timesteps", "1024", "--num-steps", "512"
          "--update-epochs", "1", "--eval-episodes", "0"]
 
 
-@pytest.mark.parametrize("given, stepped", [([], "envpool"), (["--env-backend", "gymnasium"], "gymnasium")])
+@pytest.mark.parametrize("given, stepped", [([], "gymnasium"), (["--env-backend", "envpool"], "envpool")])
 def test_a_run_says_which_backend_stepped_it(given, stepped, tmp_path, monkeypatch):
     assert saved_backend(run_main("ppo", SHORT + given, tmp_path, monkeypatch)) == stepped
 
 
 def test_a_run_made_before_the_envpool_backend_resumes_on_gymnasium(tmp_path, monkeypatch):
-    run_dir = run_main("ppo", SHORT + ["--save-every", "1"], tmp_path, monkeypatch)
+    run_dir = run_main("ppo", SHORT + ["--save-every", "1", "--env-backend", "envpool"], tmp_path, monkeypatch)
     checkpoint = torch.load(run_dir / "checkpoint.pt", weights_only=False)
     del checkpoint["args"]["env_backend"]  # as the scripts saved it until the backend existed
     checkpoint["args"]["total_timesteps"] = 2048

@@ -47,7 +47,7 @@ def test_capture_video_records_the_first_envs_episodes_into_the_run_directory(tm
     videos = sorted(path.name for path in (run_dir / "videos").glob("*.mp4"))
     assert videos[:2] == ["rl-video-episode-0.mp4", "rl-video-episode-1.mp4"]  # CleanRL's schedule: 0, 1, 8, ...
     assert "rl-video-episode-8.mp4" in videos and "rl-video-episode-2.mp4" not in videos
-    # envpool does not render: the default backend films on Gymnasium's envs, and the run says so
+    # the run says what stepped its envs: Gymnasium's, which render (envpool's do not)
     assert torch.load(run_dir / "checkpoint.pt", weights_only=False)["args"]["env_backend"] == "gymnasium"
 
 
