@@ -27,7 +27,8 @@ size, also as a ratio to S x the 1-seed process's. A benchmark, not a test: it a
 --learner times ppo.py's PPO minibatch step (the update is 320 of them a rollout: 10 epochs x 32 minibatches
 of 64) on Hopper's shapes, for 1 and 5 seeds side by side: the loss's forward pass, forward and backward,
 the gradient clip and Adam, then the whole step with the loss under torch.compile, and the single ops the
-2x64 tanh MLPs are made of.
+2x64 tanh MLPs are made of; then the eager step's CPU time by op (torch.profiler): the matmuls' and tanh
+layers' shares, the arithmetic that stays at these hyper-parameters, against every other op's.
 """
 
 import argparse
@@ -116,6 +117,7 @@ def learner(repeats: int = 640) -> None:
     print("| seeds | loss forward | forward + backward | grad clip | Adam (fused) | whole step, eager | "
           "whole step, loss under torch.compile | compile warm-up | tanh of (seeds, 64, 64) | baddbmm 64x64 |")
     print("|---|---|---|---|---|---|---|---|---|---|")
+    shares = []
     for num_seeds in (1, 5):
         agent = ppo.Agent(11, 3, [torch.Generator().manual_seed(seed) for seed in range(num_seeds)])
         seed_params, flat_grad = ppo.flatten_parameters(agent)
@@ -152,6 +154,26 @@ def learner(repeats: int = 640) -> None:
         ops = [per_call(lambda: torch.tanh(hidden)), per_call(lambda: torch.baddbmm(bias, hidden, weight))]
         print(f"| {num_seeds} | " + " | ".join(f"{figure:.0f} µs" for figure in figures) + f" | {warm_up:.1f} s | "
               + " | ".join(f"{op:.1f} µs" for op in ops) + " |", flush=True)
+        shares.append((num_seeds, arithmetic_shares(step)))
+    # The floor the learner cannot go below at these hyper-parameters: the matmuls and tanh layers do the
+    # arithmetic; every other op (the loss's small elementwise ops, autograd's bookkeeping, Adam) is per-op cost.
+    print("\n| seeds | matmuls (bmm, baddbmm) | tanh forward and backward | every other op |\n|---|---|---|---|")
+    for num_seeds, (matmuls, tanh) in shares:
+        print(f"| {num_seeds} | {matmuls:.0%} | {tanh:.0%} | {1 - matmuls - tanh:.0%} |")
+
+
+def arithmetic_shares(step, repeats: int = 200) -> tuple[float, float]:
+    """The matmuls' and the tanh layers' shares of a step's CPU time, by torch.profiler's self time per op."""
+    from torch.profiler import ProfilerActivity, profile
+
+    with profile(activities=[ProfilerActivity.CPU]) as profiled:
+        for _ in range(repeats):
+            step()
+    self_time = {event.key: event.self_cpu_time_total for event in profiled.key_averages()}
+    total = sum(self_time.values())
+    matmuls = sum(self_time.get(op, 0) for op in ("aten::bmm", "aten::baddbmm", "aten::mm", "aten::addmm"))
+    tanh = sum(self_time.get(op, 0) for op in ("aten::tanh", "aten::tanh_backward"))
+    return matmuls / total, tanh / total
 
 
 CAMPAIGN_TASKS = ["Hopper-v5", "Walker2d-v5", "HalfCheetah-v5"]
