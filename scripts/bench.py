@@ -26,9 +26,10 @@ size, also as a ratio to S x the 1-seed process's. A benchmark, not a test: it a
 
 --learner times ppo.py's PPO minibatch step (the update is 320 of them a rollout: 10 epochs x 32 minibatches
 of 64) on Hopper's shapes, for 1 and 5 seeds side by side: the loss's forward pass, forward and backward,
-the gradient clip and Adam, then the whole step with the loss under torch.compile, and the single ops the
-2x64 tanh MLPs are made of; then the eager step's CPU time by op (torch.profiler): the matmuls' and tanh
-layers' shares, the arithmetic that stays at these hyper-parameters, against every other op's.
+the gradient clip and Adam, then the whole step eager and with the loss under torch.compile (each the mean
+of 4 rounds, taken alternately), and the single ops the 2x64 tanh MLPs are made of; then the eager step's
+CPU time by op (torch.profiler): the matmuls' and tanh layers' shares, the arithmetic that stays at these
+hyper-parameters, against every other op's.
 """
 
 import argparse
@@ -150,7 +151,13 @@ def learner(repeats: int = 640) -> None:
         hidden, weight, bias = torch.randn(num_seeds, 64, 64), torch.randn(num_seeds, 64, 64), torch.randn(num_seeds, 1, 64)
         figures = [per_call(lambda: loss(obs, actions, old_logprobs, advantages, returns, values)),
                    per_call(forward_backward), per_call(lambda: ppo.clip_grad_norms(flat_grad, 0.5)),
-                   per_call(optimizer.step), per_call(step), per_call(lambda: step(compiled))]
+                   per_call(optimizer.step)]
+        # eager and compiled steps alternately (ABBA ...), so that a machine whose speed drifts weighs on both alike
+        steps = {loss: [], compiled: []}
+        for round_index in range(4):
+            for function in ((loss, compiled) if round_index % 2 == 0 else (compiled, loss)):
+                steps[function].append(per_call(lambda: step(function)))
+        figures += [np.mean(steps[loss]), np.mean(steps[compiled])]
         ops = [per_call(lambda: torch.tanh(hidden)), per_call(lambda: torch.baddbmm(bias, hidden, weight))]
         print(f"| {num_seeds} | " + " | ".join(f"{figure:.0f} µs" for figure in figures) + f" | {warm_up:.1f} s | "
               + " | ".join(f"{op:.1f} µs" for op in ops) + " |", flush=True)
