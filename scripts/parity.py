@@ -35,7 +35,7 @@ there and a restarted call skips it; one of ours that was stopped goes on from i
 stopped CleanRL run starts again. SIGTERM or SIGUSR1 to `run` goes on to the runs going (ours write
 their checkpoint) and starts no more. `table` reads every finished run's `charts/episodic_return` (runs
 without their `done` file are left out), takes each seed's final return (the mean over the episodes
-that end in its last 10% of steps, as scripts/plot.py does; or the compact records of them that
+that end in its last 10% of steps, scripts/records.py: final_return; or the compact records of them that
 scripts/records.py makes), and tabulates per (task, variant) the
 seeds, mean ± std (ddof 1) and per-seed finals, and each variant against CleanRL: the difference of
 means with Welch's 95% t-interval and p-value (two-sided; with 5 seeds a side only a large gap is
@@ -57,6 +57,8 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
+from stats import welch  # noqa: E402  (scripts/, this script's folder, is on the path)
+
 VARIANTS = ("ppo", "ppo_cut_sum", "ppo_never_cut", "ppo_clip10", "ppo_per_step_stats", "ppo_torch_sampling")
 CLEANRL = "cleanrl_ppo"
 RUNNING: set[subprocess.Popen] = set()  # the runs going now, to pass a stop signal on to
@@ -190,17 +192,6 @@ def pass_stop_signal(number, frame) -> None:
     STOPPING.set()
     for process in list(RUNNING):
         process.send_signal(number)
-
-
-def welch(a: np.ndarray, b: np.ndarray) -> tuple[float, float, float, float]:
-    """mean(a) - mean(b), its Welch 95% t-interval, and the two-sided p-value of a zero difference."""
-    from scipy import stats
-
-    diff = a.mean() - b.mean()
-    va, vb = a.var(ddof=1) / len(a), b.var(ddof=1) / len(b)
-    dof = (va + vb) ** 2 / (va ** 2 / (len(a) - 1) + vb ** 2 / (len(b) - 1))
-    half = stats.t.ppf(0.975, dof) * np.sqrt(va + vb)
-    return diff, diff - half, diff + half, float(stats.ttest_ind(a, b, equal_var=False).pvalue)
 
 
 def table(folders: list[Path]) -> str:

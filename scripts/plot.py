@@ -55,7 +55,6 @@ many runs on each task.
 import argparse
 import csv
 import json
-import re
 import sys
 import textwrap
 from collections import defaultdict
@@ -70,7 +69,10 @@ import matplotlib.pyplot as plt  # noqa: E402
 from matplotlib.colors import to_hex  # noqa: E402
 from matplotlib.ticker import EngFormatter, MaxNLocator  # noqa: E402
 
-RUN_NAME = re.compile(r"^(?P<env>.+?)__(?P<agent>.+)__(?P<seed>\d+)__\d+(?:_\d+)?$")
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from records import RUN_NAME, final_return  # noqa: E402
+from stats import MIN_SEEDS_FOR_CI, bootstrap_ci, interval, iqm, probability_of_improvement  # noqa: E402
+
 TAG = "charts/episodic_return"
 NU = "charts/nu"  # the EE agents' fraction of exploration per rollout: 1 exploring, 0 self-imitation
 # The agents of the paper's figures, by the names scripts/sweep.sh gives them.
@@ -215,53 +217,6 @@ def binned_curve(steps: np.ndarray, returns: np.ndarray, edges: np.ndarray) -> n
     return curve
 
 
-def final_return(steps: np.ndarray, returns: np.ndarray) -> float:
-    """The mean return of the episodes that end in the run's last 10% of steps."""
-    return float(returns[steps >= 0.9 * steps.max()].mean())
-
-
-MIN_SEEDS_FOR_CI = 5
-
-
-def bootstrap_ci(statistic, *scores: np.ndarray) -> tuple[float, float]:
-    """The 95% stratified-bootstrap CI (rliable, 2,000 resamples, fixed random state) of a statistic of a
-    (runs x tasks) score matrix, or of two of them, resampled independently (for a comparison).
-
-    rliable 1.2's StratifiedBootstrap draws its resamples from numpy's global generator and never reads a
-    random_state it is given, so the same scores got another interval on each call (in the 3rd-4th digit):
-    the global generator is seeded here, and put back after, to make an interval a function of its scores."""
-    from rliable import library as rly  # the plot extra's; only needed for intervals
-
-    outside = np.random.get_state()
-    np.random.seed(0)
-    try:
-        _, ci = rly.get_interval_estimates({"scores": scores[0] if len(scores) == 1 else scores}, statistic,
-                                           reps=2000)
-    finally:
-        np.random.set_state(outside)
-    return float(ci["scores"][0, 0]), float(ci["scores"][1, 0])
-
-
-def probability_of_improvement(x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """rliable's probability of improvement of (runs x tasks) scores x over y, as the one-metric array its
-    interval estimates take: per task the chance that a run of x beats a run of y, ties counted half (the
-    Mann-Whitney U over n m), averaged over tasks. In numpy, as rliable's one scipy call a task makes each
-    2,000-resample interval take seconds."""
-    x, y = x[:, None, :], y[None, :, :]  # every pair of runs, task by task
-    return np.array([((x > y) + 0.5 * (x == y)).mean(axis=(0, 1)).mean()])
-
-
-def interval(finals: np.ndarray) -> tuple[float, float, str]:
-    """(low, high, what it is) for a group's finals: a 95% stratified-bootstrap CI of the mean (rliable)
-    from MIN_SEEDS_FOR_CI seeds on, the range of the seeds below that, nothing for one seed."""
-    if len(finals) >= MIN_SEEDS_FOR_CI:
-        low, high = bootstrap_ci(lambda scores: np.array([scores.mean()]), finals[:, None])
-        return low, high, f"95% CI (rliable bootstrap, {len(finals)} seeds)"
-    if len(finals) > 1:
-        return float(finals.min()), float(finals.max()), f"range of the {len(finals)} seeds (too few for a CI)"
-    return float("nan"), float("nan"), "none (1 seed)"
-
-
 def random_returns(path: Path, envs: list[str], key: str = "return") -> dict[str, float]:
     """Each env's random-policy return (or, with key "std", the std of its episodes' returns), from the table
     `scripts/random_policy.py --out` writes; a missing one ends the program with a one-line error naming the
@@ -339,10 +294,7 @@ def across_tasks(runs: dict, agents: list[str], reference: str, random_path: Pat
             for seed, *_, final in runs.get((env, agent), []):
                 scores[agent][env][seed] = (final - randoms[env]) / (reference_means[env] - randoms[env])
 
-    from rliable import metrics  # the plot extra's; only needed here
-
-    rows = [aggregate_row("IQM of normalised score", agent, "", sorted(scores[agent]),
-                          lambda x: np.array([metrics.aggregate_iqm(x)]), scores[agent])
+    rows = [aggregate_row("IQM of normalised score", agent, "", sorted(scores[agent]), iqm, scores[agent])
             for agent in agents if scores[agent]]
     rows += [aggregate_row(f"P(improvement over {baseline})", agent, baseline,
                            sorted(scores[agent].keys() & scores[baseline].keys()), probability_of_improvement,

@@ -38,6 +38,7 @@ import numpy as np
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
 RUN_NAME = re.compile(r"^(?P<env>.+?)__(?P<agent>.+)__(?P<seed>\d+)__\d+(?:_\d+)?$")
+FINAL_SHARE = 0.1  # a run's final return: the mean return of the episodes that end in its last 10% of steps
 CURVES = {"episodic_return": "charts/episodic_return", "nu": "charts/nu", "buffer_return_max": "charts/buffer_return_max",
           "entropy": "losses/entropy"}
 
@@ -59,6 +60,28 @@ def binned(steps: np.ndarray, values: np.ndarray, bin_size: int, last_step: int)
     """The mean of the values logged in each bin of bin_size steps (bin i holds steps (i*b, (i+1)*b]), None if none."""
     bins = (np.maximum(steps, 1) - 1) // bin_size
     return [float(values[bins == i].mean()) if np.any(bins == i) else None for i in range(-(-last_step // bin_size))]
+
+
+def final_episodes(steps: np.ndarray) -> np.ndarray:
+    """Which of a run's episodes (by the steps they end at) its final return averages: those that end in its last
+    FINAL_SHARE of steps, the steps from (1 - FINAL_SHARE) of its last episode's end on."""
+    return steps >= (1 - FINAL_SHARE) * steps.max()
+
+
+def final_return(steps: np.ndarray, returns: np.ndarray) -> float:
+    """The mean return of the episodes that end in the run's last 10% of steps (FINAL_SHARE)."""
+    return float(returns[final_episodes(steps)].mean())
+
+
+def final_steps(end: int) -> int:
+    """How many of a run's first `end` steps are its last 10% (FINAL_SHARE), rounded down."""
+    return int(end * FINAL_SHARE)
+
+
+def final_start(end: int) -> int:
+    """The step after which the last 10% of a run's first `end` steps lie: where a final return read from a
+    record's bins starts."""
+    return end - final_steps(end)
 
 
 def record(run_dir: Path, bin_size: int) -> dict | None:
@@ -85,8 +108,7 @@ def record(run_dir: Path, bin_size: int) -> dict | None:
             steps, values = np.array([e.step for e in logged]), np.array([e.value for e in logged])
             curves[name] = binned(steps, values, bin_size, last_step)
             if name == "episodic_return":
-                last = steps >= 0.9 * steps.max()
-                final, episodes = float(values[last].mean()), int(last.sum())
+                final, episodes = final_return(steps, values), int(final_episodes(steps).sum())
     evaluation = {}
     if "eval/episodic_return" in scalars:
         returns = [e.value for e in events.Scalars("eval/episodic_return")]
@@ -104,7 +126,14 @@ def record(run_dir: Path, bin_size: int) -> dict | None:
 
 
 def record_path(out: Path, env: str, agent: str, seed: int) -> Path:
+    """Where a run's record goes in a store: OUT/{env}/{agent}/seed{seed}.json."""
     return out / env / agent / f"seed{seed}.json"
+
+
+def record_paths(store: Path) -> list[Path]:
+    """The records of a store, in path order: those in its own layout (record_path), not those a folder deeper,
+    which belong to another study (results/parity/) or grid (results/3m/)."""
+    return sorted(store.glob("*/*/seed*.json"))
 
 
 def main() -> None:

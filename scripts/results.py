@@ -52,8 +52,9 @@ from typing import NamedTuple
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-import parity  # noqa: E402
 import plot  # noqa: E402
+from records import final_start, final_steps, record_paths  # noqa: E402
+from stats import MIN_SEEDS_FOR_CI, interval, probability_with_ci, welch  # noqa: E402
 
 SEEDS = [1, 2, 3, 4, 5]
 STEPS = 1_000_000
@@ -123,7 +124,7 @@ def load_records(store: Path, grids: dict[str, Grid] = GRIDS, steps: int = STEPS
     """The records of the grids (of runs this many steps long), and how many other records the store holds."""
     cells = {(env, agent) for grid in grids.values() for env in grid.tasks for agent in grid.agents}
     records, left_out = {}, 0
-    for path in sorted(store.glob("*/*/seed*.json")):
+    for path in record_paths(store):
         try:
             record = json.loads(path.read_text())
             key, flags = (record["env"], record["agent"], record["seed"]), record["flags"]
@@ -170,15 +171,6 @@ def with_ci(estimate: float, low: float, high: float, digits: int) -> str:
 def mean_std(values: np.ndarray, digits: int) -> str:
     """mean ± std (ddof 1) over seeds; the mean alone for one seed."""
     return f"{values.mean():.{digits}f} ± {values.std(ddof=1):.{digits}f}" if len(values) > 1 else f"{values.mean():.{digits}f}"
-
-
-def probability_with_ci(x: np.ndarray, y: np.ndarray) -> tuple[float, float, float]:
-    """P(a seed of x ends above a seed of y) on one task (x, y: (seeds, 1)), with its 95% stratified-bootstrap CI
-    where each has 5 seeds (else nan)."""
-    low = high = float("nan")
-    if min(len(x), len(y)) >= plot.MIN_SEEDS_FOR_CI:
-        low, high = plot.bootstrap_ci(plot.probability_of_improvement, x, y)
-    return float(plot.probability_of_improvement(x, y)[0]), low, high
 
 
 def improvement(records: Records, env: str, agent: str, baseline: str,
@@ -243,7 +235,7 @@ def equivalence(records: Records, randoms: dict[str, float], agents: list[str], 
             if len(ends) < 2:
                 lines.append(f"  - {agent} - ppo_gasil: {len(ends)} seeds of {agent}, too few for Welch's interval")
                 continue
-            diff, low, high, p = parity.welch(ends, gasil)
+            diff, low, high, p = welch(ends, gasil)
             within.append(-margin <= low and high <= margin)
             outside.append(low > margin or high < -margin)
             lines.append(f"  - {agent} - ppo_gasil: mean final return {diff:+.1f}, Welch 95% CI [{low:+.1f}, "
@@ -268,8 +260,8 @@ def claim_c(records: Records, randoms: dict[str, float], stds: dict[str, float])
                 cells.append(f"{agent} no runs")
                 continue
             low = high = float("nan")
-            if len(ends) >= plot.MIN_SEEDS_FOR_CI:
-                low, high, _ = plot.interval(ends)
+            if len(ends) >= MIN_SEEDS_FOR_CI:
+                low, high, _ = interval(ends)
                 below.append(high < threshold)
                 above.append(low > threshold)
             cells.append(f"{agent} {with_ci(ends.mean(), low, high, 1)}")
@@ -366,8 +358,7 @@ def over_main_tasks(records: Records, agent: str, baseline: str, at: int | None 
     `at`, of their returns at that step (finals). Every seed of both must be in."""
     # Tasks in plot.py's (sorted) order: the same resamples as its aggregate's, so the page shows one CI for this P.
     x, y = (np.array([finals(records, env, who, at) for env in sorted(MAIN_TASKS)]).T for who in (agent, baseline))
-    low, high = plot.bootstrap_ci(plot.probability_of_improvement, x, y)
-    return float(plot.probability_of_improvement(x, y)[0]), low, high
+    return probability_with_ci(x, y)
 
 
 def versus_answer(records: Records, agent: str, baseline: str, at: int | None = None) -> tuple[str, str, list[str]]:
@@ -398,7 +389,7 @@ def window_return(record: dict, start: int, end: int) -> float:
 
 def span_return(record: dict, end: int) -> float:
     """The mean of a run's episodic-return bins over the last 10% of its first `end` steps (nan with none)."""
-    return window_return(record, end - end // 10, end)
+    return window_return(record, final_start(end), end)
 
 
 def bin_ending_at(record: dict, name: str, end: int) -> float:
@@ -413,7 +404,7 @@ def standing(group: list[dict], ends: tuple[int, ...]) -> str:
     `none logged` where no seed has the value)."""
     values = [np.array([bin_ending_at(r, name, end) for r in group]) for name in ("entropy", "buffer_return_max")
               for end in ends]
-    lengths = np.array([r["flags"]["total_timesteps"] / 10 / r["final_episodes"] for r in group])
+    lengths = np.array([final_steps(r["flags"]["total_timesteps"]) / r["final_episodes"] for r in group])
     return " | ".join(["none logged" if np.isnan(v).all() else mean_std(v, digits)
                        for v, digits in zip(values, [2] * len(ends) + [1] * len(ends))] + [mean_std(lengths, 0)])
 
@@ -835,7 +826,7 @@ def imitation_holds(records: Records, records_1m: Records, baseline: str, page_1
     and, quoted, the 1M grid's answer; does the 3M answer keep the 1M grid's?"""
     agent = "ee_imitate_only"
     asked = [("At 3M steps (final returns)", versus_answer(records, agent, baseline)),
-             (f"At 1M within these runs (each seed's bins over {STEPS - STEPS // 10:,}-{STEPS:,})",
+             (f"At 1M within these runs (each seed's bins over {final_start(STEPS):,}-{STEPS:,})",
               versus_answer(records, agent, baseline, at=STEPS)),
              (f"The 1M grid ([{page_1m}]({page_1m}#imitation-from-the-first-step-ees-reward-or-its-staged-start-ours)"
               ", its final returns)", versus_answer(records_1m, agent, baseline))]
@@ -853,7 +844,7 @@ def imitation_holds(records: Records, records_1m: Records, baseline: str, page_1
             f"P({agent} > {baseline}), the chance that a seed of {agent} ends above a seed of {baseline} on the "
             "same task, averaged over the tasks: beats it if its 95% CI lies above 0.5, falls short of it if below "
             "0.5, else level: no difference shown. Asked of the 3M runs' final returns (their last 10% of steps), of "
-            f"the same runs at 1M (each seed's mean of its 10k-step bins over {STEPS - STEPS // 10:,}-{STEPS:,}, the "
+            f"the same runs at 1M (each seed's mean of its 10k-step bins over {final_start(STEPS):,}-{STEPS:,}, the "
             "steps a 1M run's final return covers) and, quoted, of the 1M grid. The finding holds if the 3M answer "
             "is the 1M grid's, else it changes. The answer at 1M within these runs says what is not the longer "
             "training's: a 3M run at 1M is not a 1M run at its end. Its learning rate anneals over 3M steps, so at "

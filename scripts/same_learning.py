@@ -18,14 +18,14 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from parity import welch  # noqa: E402
-from plot import bootstrap_ci, probability_of_improvement  # noqa: E402
+from records import record_paths  # noqa: E402
+from stats import probability_with_ci, welch  # noqa: E402
 
 
 def finals(store: Path) -> dict[tuple[str, str], np.ndarray]:
     """(env, agent) -> the final returns of its records, in seed order."""
     cells = {}
-    for path in sorted(store.glob("*/*/seed*.json")):
+    for path in record_paths(store):
         record = json.loads(path.read_text())
         cells.setdefault((record["env"], record["agent"]), []).append((record["seed"], record["final_return"]))
     return {key: np.array([final for _, final in sorted(seeds)]) for key, seeds in cells.items()}
@@ -51,10 +51,10 @@ def main() -> None:
     for env, agent in cells:
         x, y = a[(env, agent)], b[(env, agent)]
         diff, low, high, _ = welch(x, y)
-        p_low, p_high = bootstrap_ci(probability_of_improvement, x[:, None], y[:, None])
+        p, p_low, p_high = probability_with_ci(x[:, None], y[:, None], min_seeds=2)  # a CI for any cell compared
         print(f"| {env} | {agent} | {x.mean():.1f} ± {x.std(ddof=1):.1f} ({len(x)} seeds) | {y.mean():.1f} ± "
               f"{y.std(ddof=1):.1f} ({len(y)} seeds) | {diff:+.1f} [{low:+.1f}, {high:+.1f}] | "
-              f"{'yes' if low <= 0 <= high else 'no: a gap'} | {probability_of_improvement(x[:, None], y[:, None])[0]:.2f} "
+              f"{'yes' if low <= 0 <= high else 'no: a gap'} | {p:.2f} "
               f"[{p_low:.2f}, {p_high:.2f}] |")
 
 

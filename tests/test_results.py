@@ -11,6 +11,7 @@ from conftest import REPO, write_record
 
 sys.path.insert(0, str(REPO / "scripts"))
 import plot  # noqa: E402
+import stats  # noqa: E402
 import results  # noqa: E402
 
 # Per task: the random policy's return and the std of its episodes' returns (near results/random_returns.json's).
@@ -423,8 +424,8 @@ def test_probability_of_improvement_is_rliables_ties_half():
 
     generator = np.random.default_rng(0)
     x, y = generator.integers(0, 4, size=(5, 3)).astype(float), generator.integers(0, 4, size=(7, 3)).astype(float)
-    assert plot.probability_of_improvement(x, y)[0] == pytest.approx(metrics.probability_of_improvement(x, y))
-    assert plot.probability_of_improvement(np.ones((2, 1)), np.ones((3, 1)))[0] == 0.5
+    assert stats.probability_of_improvement(x, y)[0] == pytest.approx(metrics.probability_of_improvement(x, y))
+    assert stats.probability_of_improvement(np.ones((2, 1)), np.ones((3, 1)))[0] == 0.5
 
 
 @pytest.mark.parametrize("bad, message", [("no store", "error: no such folder: "),

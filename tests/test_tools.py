@@ -18,6 +18,7 @@ from conftest import REPO, write_record
 
 sys.path.insert(0, str(REPO / "scripts"))
 import plot  # noqa: E402
+import stats  # noqa: E402
 
 SWEEP = str(REPO / "scripts" / "sweep.sh")
 
@@ -305,13 +306,13 @@ def write_random_returns(path, envs):
 
 def test_an_interval_is_a_function_of_its_scores_whatever_numpy_drew_before():
     finals = np.array([2646.1, 1503.0, 2621.2, 2651.0, 2549.4])
-    first = plot.interval(finals)
+    first = stats.interval(finals)
     np.random.seed(12345)  # rliable resamples from numpy's global generator; another draw came before
     np.random.random(7)
     after = np.random.get_state()[1].copy()
-    assert plot.interval(finals) == first
-    assert plot.bootstrap_ci(plot.probability_of_improvement, finals[:, None], finals[::-1, None] - 500) == \
-        plot.bootstrap_ci(plot.probability_of_improvement, finals[:, None], finals[::-1, None] - 500)
+    assert stats.interval(finals) == first
+    assert stats.bootstrap_ci(stats.probability_of_improvement, finals[:, None], finals[::-1, None] - 500) == \
+        stats.bootstrap_ci(stats.probability_of_improvement, finals[:, None], finals[::-1, None] - 500)
     assert (np.random.get_state()[1] == after).all()  # and the caller's generator is left as it was
 
 
