@@ -42,11 +42,11 @@ is for the MuJoCo tasks), reference the mean final return of the --reference age
 the data read, plotted or not. So 0 is random and 1 is our PPO: a scale that is the same in every
 figure, as no other agent moves it (a best-agent reference would rescale everyone when an agent is added,
 and pin the best near 1), taken from runs of the same length, reward setting and code, which published
-reference scores are not. (scripts/results.py passes ppo_gasil: episodic PPO ends below random on
+reference scores are not. (scripts/report.py passes ppo_gasil: episodic PPO ends below random on
 HalfCheetah-v5.) The IQM drops the top and bottom quarter of scores, so a task where PPO only
 just beats random (a large scale) does not swamp it, and the probability of improvement compares seeds
 task by task, where no scale enters. A task without the reference's runs is left out, and said so; one
-where the reference does not beat random has no scale: an error (scripts/results.py, which reports whatever
+where the reference does not beat random has no scale: an error (scripts/report.py, which reports whatever
 runs are in, leaves it out and says so). Where an agent's seed counts differ
 across its tasks, each task gives its lowest n seeds, n the smallest count, as the bootstrap needs as
 many runs on each task.

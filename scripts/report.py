@@ -1,6 +1,6 @@
 """docs/results.md from the results store: the paper's Figs. 3-5, adaptive nu and imitation from the first step.
 
-    python scripts/results.py results --out docs/results.md
+    python scripts/report.py results --out docs/results.md
 
 Reads the compact records (scripts/records.py) in the store's layout, STORE/{env}/{agent}/seed{S}.json, and
 keeps those of a grid below: one of its agents on one of its tasks, seeds 1-5, 1,000,000 steps, episodic
@@ -932,7 +932,7 @@ def main() -> None:
     randoms, stds = (plot.random_returns(args.random_returns, tasks, key) for key in ("return", "std"))
     records, left_out = load_records(args.store)
     records_3m, left_out_3m = load_records(args.store / STORE_3M, GRIDS_3M, STEPS_3M)
-    command = shlex.join(["python", "scripts/results.py", *sys.argv[1:]])
+    command = shlex.join(["python", "scripts/report.py", *sys.argv[1:]])
     out_3m = args.out.with_name(f"{args.out.stem}_3m{args.out.suffix}")  # the 3M grid's page, beside this one
     lines = ["# Results: the paper's Figs. 3-5, adaptive nu and imitation from the first step", "",
              f"Made by `{command}` from the compact records (scripts/records.py) under `{args.store}`: "

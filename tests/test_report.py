@@ -1,4 +1,4 @@
-"""scripts/results.py: docs/results.md from a results store, on synthetic records (no training)."""
+"""scripts/report.py: docs/results.md from a results store, on synthetic records (no training)."""
 
 import json
 import subprocess
@@ -12,7 +12,7 @@ from conftest import REPO, write_record
 sys.path.insert(0, str(REPO / "scripts"))
 import plot  # noqa: E402
 import stats  # noqa: E402
-import results  # noqa: E402
+import report  # noqa: E402
 
 # Per task: the random policy's return and the std of its episodes' returns (near results/random_returns.json's).
 RANDOM = {"Hopper-v5": (18.0, 22.0), "Walker2d-v5": (2.0, 7.0), "HalfCheetah-v5": (-290.0, 80.0),
@@ -31,13 +31,13 @@ def store(tmp_path):
 def write_cell(store, env, agent, finals, provenance=MACHINE, resumes=()):
     """An agent's 1M-step records on a task, seeds 1, 2, ... ending at these final returns (resumes: each seed's)."""
     for seed, final in enumerate(finals, start=1):
-        write_record(store, env, agent, seed, final, steps=results.STEPS, provenance=provenance, resumes=resumes)
+        write_record(store, env, agent, seed, final, steps=report.STEPS, provenance=provenance, resumes=resumes)
 
 
 def make_doc(store):
-    """Runs results.py on the store as a user would; returns its exit, and the document's text where it wrote one."""
+    """Runs report.py on the store as a user would; returns its exit, and the document's text where it wrote one."""
     out = store.parent / "docs" / "results.md"
-    made = subprocess.run([sys.executable, str(REPO / "scripts" / "results.py"), str(store), "--out", str(out),
+    made = subprocess.run([sys.executable, str(REPO / "scripts" / "report.py"), str(store), "--out", str(out),
                            "--random-returns", str(store.parent / "random_returns.json")],
                           capture_output=True, text=True, timeout=300)
     return made, out.read_text(encoding="utf-8") if out.exists() else ""
@@ -58,7 +58,7 @@ FIGS_4_5 = {"ee_first_exp": 1100, "ee_random_exp": 800, "ee_no_exp": 500, "ppo_g
 def write_figs_4_5(store, changes=None):
     """Issue 14's cells on the main tasks, at FIGS_4_5's levels + seeds 1-5's spread of one; changes maps
     (env, agent) to another level, or to a list of final returns (fewer seeds)."""
-    for env in results.MAIN_TASKS:
+    for env in report.MAIN_TASKS:
         for agent, level in FIGS_4_5.items():
             change = (changes or {}).get((env, agent), level)
             write_cell(store, env, agent, change if isinstance(change, list) else change + np.arange(1.0, 6.0))
@@ -66,7 +66,7 @@ def write_figs_4_5(store, changes=None):
 
 def test_a_complete_fig3_grid_where_ee_clearly_wins_answers_the_claims_by_their_rules(store):
     ends = np.arange(1.0, 6.0)  # seeds 1-5: a spread of one a seed
-    for env in results.MAIN_TASKS:  # every EE seed above every baseline seed; ee_first_exp above ee_interval
+    for env in report.MAIN_TASKS:  # every EE seed above every baseline seed; ee_first_exp above ee_interval
         for agent, level in [("ppo", 100), ("ppo_rnd", 110), ("ppo_gasil", 120), ("ee_interval", 1000),
                              ("ee_first_exp", 1100)]:
             write_cell(store, env, agent, level + ends)
@@ -123,7 +123,7 @@ def test_a_partial_store_says_what_is_missing_and_claims_are_pending(store):
                resumes=[{"step": 233472, "commit": "1234567" + "f" * 33, "dirty": True},
                         {"step": 491520, "commit": "7654321" + "e" * 33, "dirty": False}])  # went on at a 3rd commit
     write_cell(store, "Walker2d-v5", "ppo", [-10.0, -5.0])
-    write_record(store, "Walker2d-v5", "ppo", 2, -5.0, steps=results.STEPS, provenance=MACHINE, resumes=None)
+    write_record(store, "Walker2d-v5", "ppo", 2, -5.0, steps=report.STEPS, provenance=MACHINE, resumes=None)
     write_record(store, "Hopper-v5", "ee_adaptive", 1, 300.0)  # a 100k-step run: not of a grid
     write_cell(store / "parity", "Hopper-v5", "ppo", [1.0])  # another study's: not read
     (store / "started_over.json").write_text(json.dumps(  # checkpoints lost with a machine: ran again from step 0
@@ -178,7 +178,7 @@ def test_a_partial_store_says_what_is_missing_and_claims_are_pending(store):
 def test_the_aggregate_is_normalised_by_ppo_gasil_so_ppo_below_random_loses_no_task(store, gasil_on_halfcheetah, kept):
     # Episodic HalfCheetah as measured: ppo ends below the random policy's -290, which gives the task no scale.
     ends = np.arange(1.0, 6.0)
-    for env in results.MAIN_TASKS:
+    for env in report.MAIN_TASKS:
         levels = {"ppo": -400 if env == "HalfCheetah-v5" else 100, "ppo_rnd": 110,
                   "ppo_gasil": gasil_on_halfcheetah if env == "HalfCheetah-v5" else 120, "ee_first_exp": 1100}
         for agent, level in levels.items():
@@ -200,7 +200,7 @@ def test_ee_at_1m_is_set_beside_gasil_after_the_same_700k_steps_of_imitation(sto
     for agent, shift in [("ppo_gasil", 0), ("ee_first_exp", 3), ("ee_no_exp", 3), ("ee_random_exp", 3),
                          ("direct_b1", 0), ("ee_imitate_only", 0)]:
         write_cell(store, "Hopper-v5", agent, np.zeros(5))
-        for seed in results.SEEDS:
+        for seed in report.SEEDS:
             path = store / "Hopper-v5" / agent / f"seed{seed}.json"
             record = json.loads(path.read_text())
             returns = [100.0 * (i - shift) + seed + (gain if agent not in ("ppo_gasil", "direct_b1") else 0.0)
@@ -233,7 +233,7 @@ def test_ee_at_1m_is_set_beside_gasil_after_the_same_700k_steps_of_imitation(sto
 def test_the_same_imitation_time_comes_from_the_runs_explore_steps_and_mixed_stages_stop_with_a_clear_error(store):
     write_cell(store, "Hopper-v5", "ppo_gasil", np.zeros(5))
     write_cell(store, "Hopper-v5", "ee_first_exp", np.zeros(5))
-    for seed in results.SEEDS:
+    for seed in report.SEEDS:
         path = store / "Hopper-v5" / "ee_first_exp" / f"seed{seed}.json"
         record = json.loads(path.read_text())
         record["flags"]["explore_steps"] = 200_000 if seed < 5 else 400_000
@@ -258,14 +258,14 @@ def test_each_agents_mean_action_is_set_beside_its_training_return_and_compared_
     evaluations = {"ppo_gasil": 1000.0, "ee_first_exp": 3000.0}
     for agent, final in [("ppo_gasil", 900.0), ("ee_first_exp", 800.0), ("ppo", 300.0)]:
         write_cell(store, "Hopper-v5", agent, final + np.arange(1.0, 6.0))
-        for seed in results.SEEDS[:4 if agent == "ee_first_exp" else 5]:  # ee_first_exp's seed 5: not evaluated
+        for seed in report.SEEDS[:4 if agent == "ee_first_exp" else 5]:  # ee_first_exp's seed 5: not evaluated
             path = store / "Hopper-v5" / agent / f"seed{seed}.json"
             record = json.loads(path.read_text())
             if agent in evaluations:
                 record.update(eval_return=evaluations[agent] + 10.0 * seed, eval_episodes=10)
             path.write_text(json.dumps(record))
     write_cell(store, "Swimmer-v5", "ee_interval", np.zeros(5))
-    for seed in results.SEEDS:
+    for seed in report.SEEDS:
         path = store / "Swimmer-v5" / "ee_interval" / f"seed{seed}.json"
         path.write_text(json.dumps({**json.loads(path.read_text()), "eval_return": 50.0, "eval_episodes": 10}))
     made, doc = make_doc(store)
@@ -286,7 +286,7 @@ def test_claim_c_shows_how_each_agent_fails_where_its_policy_stands_at_1m(store)
     # Seed k: entropy k - 3 at 1M, the buffer's best 10 k (ppo_gasil only), 100k steps over 100 k episodes.
     for agent in ("ppo", "ppo_gasil"):
         write_cell(store, "Ant-v5", agent, np.full(5, -300.0))
-        for seed in results.SEEDS:
+        for seed in report.SEEDS:
             path = store / "Ant-v5" / agent / f"seed{seed}.json"
             record = json.loads(path.read_text())
             record["curves"]["entropy"] = [5.0] * 9 + [seed - 3.0]
@@ -296,7 +296,7 @@ def test_claim_c_shows_how_each_agent_fails_where_its_policy_stands_at_1m(store)
             path.write_text(json.dumps(record))
     made, doc = make_doc(store)
     assert made.returncode == 0, made.stderr
-    lengths = np.array([1000.0 / seed for seed in results.SEEDS])
+    lengths = np.array([1000.0 / seed for seed in report.SEEDS])
     assert (f"| task | agent | entropy at 1000k | buffer's best at 1000k | steps an episode, last 10% |\n"
             f"|---|---|---|---|---|\n"
             f"| Ant-v5 | ppo | 0.00 ± 1.58 | none logged | {lengths.mean():.0f} ± {lengths.std(ddof=1):.0f} |\n"
@@ -312,12 +312,12 @@ def test_claim_c_shows_how_each_agent_fails_where_its_policy_stands_at_1m(store)
 ])
 def test_claim_a_is_yes_no_or_unclear_by_its_rule(store, gasil_on_walker, answer):
     ends = np.arange(1.0, 6.0)
-    for env in results.MAIN_TASKS:
+    for env in report.MAIN_TASKS:
         for agent, level in [("ppo", 100), ("ppo_rnd", 110), ("ee_interval", 1000), ("ee_first_exp", 1100)]:
             write_cell(store, env, agent, level + ends)
         write_cell(store, env, "ppo_gasil", (gasil_on_walker if env == "Walker2d-v5" else 120) + ends)
-    records, _ = results.load_records(store)
-    assert results.claim_a(records)[0] == answer
+    records, _ = report.load_records(store)
+    assert report.claim_a(records)[0] == answer
 
 
 def test_a_complete_figs_4_5_store_where_the_paper_is_right_answers_yes_to_issue_14s_claims(store):
@@ -351,23 +351,23 @@ def test_a_complete_figs_4_5_store_where_the_paper_is_right_answers_yes_to_issue
 ])
 def test_issue_14s_claims_are_yes_no_or_unclear_by_their_rules(store, changes, answers):
     write_figs_4_5(store, changes)
-    records, _ = results.load_records(store)
-    got = [results.ablation_claim_a(records), results.direct_claim_b(records, {env: RANDOM[env][0] for env in RANDOM}),
-           results.direct_claim_c(records), results.direct_claim_d(records)]
+    records, _ = report.load_records(store)
+    got = [report.ablation_claim_a(records), report.direct_claim_b(records, {env: RANDOM[env][0] for env in RANDOM}),
+           report.direct_claim_c(records), report.direct_claim_d(records)]
     assert [answer for answer, _, _ in got] == answers.split()
 
 
 def test_issue_14s_claims_are_pending_until_their_own_cells_are_in(store):
     write_figs_4_5(store, {("Hopper-v5", "ee_no_exp"): [], ("HalfCheetah-v5", "direct_b16"): [90.0, 91.0, 92.0]})
-    records, _ = results.load_records(store)
-    assert results.ablation_claim_a(records)[0] == "pending (40 of 45 runs)"
-    assert results.direct_claim_b(records, {env: RANDOM[env][0] for env in RANDOM})[0] == "yes"  # its cells are in
-    answer, _, evidence = results.direct_claim_c(records)
+    records, _ = report.load_records(store)
+    assert report.ablation_claim_a(records)[0] == "pending (40 of 45 runs)"
+    assert report.direct_claim_b(records, {env: RANDOM[env][0] for env in RANDOM})[0] == "yes"  # its cells are in
+    answer, _, evidence = report.direct_claim_c(records)
     assert answer == "pending (73 of 75 runs)"
     assert "| HalfCheetah-v5 | direct_b1 | 1.00 (no CI: <5 seeds) |" in evidence
     assert "- HalfCheetah-v5: mean final return direct_b1 123.0; direct_b2 113.0; direct_b4 103.0; direct_b8 83.0; " \
            "direct_b16 91.0; pairs of betas with the larger beta's mean above: 1 of 10" in evidence
-    assert results.direct_claim_d(records)[0] == "pending (88 of 90 runs)"
+    assert report.direct_claim_d(records)[0] == "pending (88 of 90 runs)"
 
 
 @pytest.mark.parametrize("adaptive, answer", [
@@ -376,24 +376,24 @@ def test_issue_14s_claims_are_pending_until_their_own_cells_are_in(store):
     ([1100.0, 300.0, 500.0], "level: no difference shown"),  # above on one task, below on one, level on one
 ])
 def test_issue_15s_question_is_answered_over_the_three_tasks_by_its_rule(store, adaptive, answer):
-    for env, level in zip(results.MAIN_TASKS, adaptive):
+    for env, level in zip(report.MAIN_TASKS, adaptive):
         write_cell(store, env, "ee_adaptive", level + np.arange(1.0, 6.0))
         write_cell(store, env, "ee_first_exp", 500 + np.arange(1.0, 6.0))
-    records, _ = results.load_records(store)
-    got, _, evidence = results.versus_answer(records, "ee_adaptive", "ee_first_exp")
+    records, _ = report.load_records(store)
+    got, _, evidence = report.versus_answer(records, "ee_adaptive", "ee_first_exp")
     assert got == answer
     assert evidence[0].startswith("- P(ee_adaptive > ee_first_exp) over the three tasks: ")
     assert evidence[0].endswith(" (3 tasks × 5 vs 5 seeds)")
-    assert results.versus_answer(records, "ee_adaptive", "ee_interval")[0] == "pending (15 of 30 runs)"
+    assert report.versus_answer(records, "ee_adaptive", "ee_interval")[0] == "pending (15 of 30 runs)"
     del records[("HalfCheetah-v5", "ee_adaptive", 5)]
-    answer, _, evidence = results.versus_answer(records, "ee_adaptive", "ee_first_exp")
+    answer, _, evidence = report.versus_answer(records, "ee_adaptive", "ee_first_exp")
     assert (answer, evidence) == ("pending (29 of 30 runs)", [])
 
 
 def test_the_page_shows_one_interval_for_adaptives_probability_of_improvement(store):
     # Overlapping seeds on each task, so that the interval depends on which seeds the bootstrap draws.
     finals = np.random.default_rng(0).normal(500.0, 100.0, size=(3, 3, 5))
-    for env, task_finals in zip(results.MAIN_TASKS, finals):
+    for env, task_finals in zip(report.MAIN_TASKS, finals):
         for agent, agent_finals in zip(["ee_adaptive", "ee_first_exp", "ppo_gasil"], task_finals):
             write_cell(store, env, agent, agent_finals + (1000.0 if agent == "ppo_gasil" else 0.0))
     made, doc = make_doc(store)
@@ -408,9 +408,9 @@ def test_each_adaptive_seed_says_whether_it_explored_again_late_and_where_it_end
     stages = {1: [1, 1, 0, 0, 0, 0, 0, 0, 0, 0], 2: [1, 1, 0, 0, 0, 0, 0, 0, 1, 0], 3: [1, 0, 0, 0, 0, 0, 1, 1, 0, 0]}
     for seed, nu in stages.items():  # seed 2 explores again after 800k; seed 3 explores again, before it
         write_record(store, "Hopper-v5", "ee_adaptive", seed, {1: 818.0, 2: 218.0, 3: 418.0}[seed], nu=nu,
-                     steps=results.STEPS)
-    records, _ = results.load_records(store)
-    lines = results.late_exploration(records, {env: value for env, (value, _) in RANDOM.items()})
+                     steps=report.STEPS)
+    records, _ = report.load_records(store)
+    lines = report.late_exploration(records, {env: value for env, (value, _) in RANDOM.items()})
     assert "| task | seed | steps exploring | explores after 800k | final | on ee_first_exp's scale |" in lines
     assert "| Hopper-v5 | 1 | 20% | no | 818.0 | 2.00 |" in lines
     assert "| Hopper-v5 | 2 | 30% | yes | 218.0 | 0.50 |" in lines
@@ -452,7 +452,7 @@ def test_the_campaign_plan_runs_each_cell_of_the_grids_once_in_its_order(tmp_pat
     assert dry_run.returncode == 0, dry_run.stderr
     planned = [(line.split(" --env ")[1].split()[0], line.split(" --exp-name ")[1].split()[0])
                for line in dry_run.stdout.splitlines()]
-    cells = {(env, agent) for grid in results.GRIDS.values() for env in grid.tasks for agent in grid.agents}
+    cells = {(env, agent) for grid in report.GRIDS.values() for env in grid.tasks for agent in grid.agents}
     assert len(planned) == len(set(planned)) and set(planned) == cells
     assert planned[:3] == [("Hopper-v5", "ppo"), ("Hopper-v5", "ppo_rnd"), ("Hopper-v5", "ppo_gasil")]
     assert all("--seed 1 --num-seeds 5" in line for line in dry_run.stdout.splitlines())
@@ -472,7 +472,7 @@ def test_records_of_several_commits_say_what_changed_in_the_agent_code_between_t
     first = commit({"ppo.py": "a\n", "ee_ppo.py": "b\n", "README.md": "x\n"})
     docs_only = commit({"README.md": "y\n"})
     agent_change = commit({"ee_ppo.py": "b\nc\n"})
-    said = results.agent_changes([first, docs_only, agent_change, "1234567"], repo=tmp_path)
+    said = report.agent_changes([first, docs_only, agent_change, "1234567"], repo=tmp_path)
     assert f"From `{first}` to `{docs_only}` the agent scripts and wrappers.py are the same." in said
     assert f"From `{first}` to `{agent_change}` the agent scripts and wrappers.py change in: ee_ppo.py (+1 -0)" in said
     assert "`1234567` is not in this clone's history" in said
@@ -491,15 +491,15 @@ def curve_3m(level: float, seed: int, spans: dict | None = None) -> list[float]:
     return curve.tolist()
 
 
-def write_cell_3m(store, env, agent, level, spans=None, seeds=results.SEEDS, nu=None):
+def write_cell_3m(store, env, agent, level, spans=None, seeds=report.SEEDS, nu=None):
     """An agent's 3M-step records on a task in the 3M grid's store, ending at level + seed (nu: 300 bins)."""
     for seed in seeds:
-        write_record(store / results.STORE_3M, env, agent, seed, level + seed, steps=results.STEPS_3M,
+        write_record(store / report.STORE_3M, env, agent, seed, level + seed, steps=report.STEPS_3M,
                      provenance=MACHINE, curve=curve_3m(level, seed, spans), nu=nu)
 
 
 def records_3m(store):
-    return results.load_records(store / results.STORE_3M, results.GRIDS_3M, results.STEPS_3M)[0]
+    return report.load_records(store / report.STORE_3M, report.GRIDS_3M, report.STEPS_3M)[0]
 
 
 def page(doc_path):
@@ -526,18 +526,18 @@ DOWN = 250.0  # the return while exploring: a quarter of the level, 1000
 ])
 def test_question_1_counts_the_seeds_that_drop_in_the_later_stages_and_climb_after_them(store, case, answer, hopper):
     stages = {stage: DOWN for stage in [(0, 250_000), *LATER_STAGES]}
-    for env in results.MAIN_TASKS:
+    for env in report.MAIN_TASKS:
         spans = stages
         if case.startswith("Walker2d") and env == "Walker2d-v5":
             spans = {**stages, (2_000_000, 3_000_000): DOWN}
         if case.startswith("Hopper's seeds drop only") and env == "Hopper-v5":
             spans = {(start, end - 50_000): DOWN for start, end in LATER_STAGES}
-        seeds = results.SEEDS[:4] if case.startswith("HalfCheetah") and env == "HalfCheetah-v5" else results.SEEDS
+        seeds = report.SEEDS[:4] if case.startswith("HalfCheetah") and env == "HalfCheetah-v5" else report.SEEDS
         write_cell_3m(store, env, "ee_interval", 1000.0, spans, seeds)
     if case.startswith("Hopper's seeds 4"):
         write_cell_3m(store, "Hopper-v5", "ee_interval", 1000.0, seeds=[4, 5])
     write_cell_3m(store, "Swimmer-v5", "ee_interval", 50.0)  # never drops: shown, not in the answer
-    got, rule, evidence = results.interval_drops(records_3m(store))
+    got, rule, evidence = report.interval_drops(records_3m(store))
     assert got == answer
     assert "the 50k steps before the stage starts" in rule and "at least 4 of its 5 seeds" in rule
     assert any(line.startswith(f"- Hopper-v5: {hopper} seeds drop and climb in every later stage (1M-1.25M: ")
@@ -555,12 +555,12 @@ def test_question_1_counts_the_seeds_that_drop_in_the_later_stages_and_climb_aft
 ])
 def test_question_2_is_the_1m_rule_of_claim_d_on_the_three_tasks_with_swimmer_shown_not_counted(
         store, interval_on_walker, answer):
-    for env in results.MAIN_TASKS:
+    for env in report.MAIN_TASKS:
         write_cell_3m(store, env, "ee_first_exp", 1100.0)
         write_cell_3m(store, env, "ee_interval", interval_on_walker if env == "Walker2d-v5" else 1000.0)
     write_cell_3m(store, "Swimmer-v5", "ee_first_exp", 10.0)  # far below ee_interval: not counted
     write_cell_3m(store, "Swimmer-v5", "ee_interval", 50.0)
-    got, _, evidence = results.first_exp_at_or_above_3m(records_3m(store))
+    got, _, evidence = report.first_exp_at_or_above_3m(records_3m(store))
     assert got == answer
     assert evidence[0].startswith("- P(ee_first_exp > ee_interval) over the three tasks: ")
     assert "| Swimmer-v5 | ee_first_exp | 0.00 [0.00, 0.00] |" in evidence
@@ -568,11 +568,11 @@ def test_question_2_is_the_1m_rule_of_claim_d_on_the_three_tasks_with_swimmer_sh
 
 @pytest.mark.parametrize("gasil_on_cheetah, answer", [(1200.0, "yes"), (3000.0, "no")])
 def test_question_3_is_claim_a_against_ppo_and_gasil_without_ppo_rnd(store, gasil_on_cheetah, answer):
-    for env in results.MAIN_TASKS:
+    for env in report.MAIN_TASKS:
         for agent, level in [("ppo", 100.0), ("ppo_gasil", gasil_on_cheetah if env == "HalfCheetah-v5" else 1200.0),
                              ("ee_interval", 2000.0), ("ee_first_exp", 2100.0)]:
             write_cell_3m(store, env, agent, level)
-    got, rule, table = results.claim_a_3m(records_3m(store))
+    got, rule, table = report.claim_a_3m(records_3m(store))
     assert got == answer  # not pending: this grid has no ppo_rnd
     assert "over each of ppo and ppo_gasil has a 95% CI above 0.5" in rule
     assert table[0] == "| task | agent | P(> ppo) | P(> ppo_gasil) |"
@@ -583,24 +583,24 @@ def test_question_3_is_claim_a_against_ppo_and_gasil_without_ppo_rnd(store, gasi
     (2000.0, 500.0, "changes"),  # above it at 1M, below at 3M
 ])
 def test_question_4_sets_the_3m_answer_beside_the_1m_grids_and_reads_1m_over_900k_to_1m(store, at_1m, at_3m, answer):
-    for env in results.MAIN_TASKS:
+    for env in report.MAIN_TASKS:
         write_cell(store, env, "ee_imitate_only", 2000.0 + np.arange(1.0, 6.0))  # the 1M grid: beats ee_first_exp
         write_cell(store, env, "ee_first_exp", 1000.0 + np.arange(1.0, 6.0))
         write_cell_3m(store, env, "ee_first_exp", 1000.0)
         # Low but in the 100k steps before 1M, so that only those bins make its answer at 1M.
         write_cell_3m(store, env, "ee_imitate_only", at_3m, {(0, 900_000): 0.0, (900_000, 1_000_000): at_1m,
                                                              (1_000_000, 2_700_000): 0.0})
-    one_m = results.load_records(store)[0]
-    got, rule, evidence = results.imitation_holds(records_3m(store), one_m, "ee_first_exp", "results.md")
+    one_m = report.load_records(store)[0]
+    got, rule, evidence = report.imitation_holds(records_3m(store), one_m, "ee_first_exp", "results.md")
     assert got == answer
     assert "2/3 of its start" in rule
     assert evidence[0].startswith(f"- At 3M steps (final returns): **{'beats it' if at_3m > 1000 else 'falls short of it'}**")
     assert evidence[1].startswith("- At 1M within these runs (each seed's bins over 900,000-1,000,000): **beats it**")
     assert evidence[2].startswith("- The 1M grid ([results.md](results.md#imitation-from-the-first-step-ees-reward-or-"
                                   "its-staged-start-ours), its final returns): **beats it**")
-    assert results.imitation_holds(records_3m(store), {}, "ee_first_exp", "results.md")[0] == \
+    assert report.imitation_holds(records_3m(store), {}, "ee_first_exp", "results.md")[0] == \
         "pending (the 1M grid: 0 of 30 runs)"
-    assert results.imitation_holds(records_3m(store), one_m, "ppo_gasil", "results.md")[0] == "pending (15 of 30 runs)"
+    assert report.imitation_holds(records_3m(store), one_m, "ppo_gasil", "results.md")[0] == "pending (15 of 30 runs)"
 
 
 def test_with_no_3m_records_the_3m_page_says_0_of_75_and_every_answer_pending_with_its_rule(store):
@@ -624,7 +624,7 @@ def test_with_no_3m_records_the_3m_page_says_0_of_75_and_every_answer_pending_wi
 
 
 def test_the_3m_records_stay_on_their_own_page_and_the_1m_records_on_theirs(store):
-    for env in results.MAIN_TASKS:
+    for env in report.MAIN_TASKS:
         for agent, level in [("ppo", 100.0), ("ppo_gasil", 1200.0), ("ee_interval", 2000.0), ("ee_first_exp", 2100.0),
                              ("ee_imitate_only", 2200.0)]:
             write_cell(store, env, agent, level + np.arange(1.0, 6.0))  # the 1M grid's
@@ -633,14 +633,14 @@ def test_the_3m_records_stay_on_their_own_page_and_the_1m_records_on_theirs(stor
     alone = page(store.parent / "docs" / "results.md")
     stages = {stage: DOWN for stage in [(0, 250_000), *LATER_STAGES]}
     exploring = [float(any(start < end <= stop for start, stop in stages)) for end in 10_000 * np.arange(1, 301)]
-    for env in results.MAIN_TASKS:
+    for env in report.MAIN_TASKS:
         for agent, level in [("ppo", 10.0), ("ppo_gasil", 1200.0), ("ee_interval", 3000.0), ("ee_first_exp", 3100.0),
                              ("ee_imitate_only", 30.0)]:
             interval = agent == "ee_interval"
             write_cell_3m(store, env, agent, level, stages if interval else None, nu=exploring if interval else None)
     # A 3M run in the 1M store, and a 1M run in the 3M store, each of a cell of the other's grid: both left out.
-    write_record(store, "Swimmer-v5", "ppo", 1, 1.0, steps=results.STEPS_3M)
-    write_record(store / results.STORE_3M, "Swimmer-v5", "ppo", 1, 1.0, steps=results.STEPS)
+    write_record(store, "Swimmer-v5", "ppo", 1, 1.0, steps=report.STEPS_3M)
+    write_record(store / report.STORE_3M, "Swimmer-v5", "ppo", 1, 1.0, steps=report.STEPS)
     made, _ = make_doc(store)
     assert made.returncode == 0, made.stderr
     assert page(store.parent / "docs" / "results.md") == alone.replace("and 0 others left out", "and 1 others left out")
@@ -667,16 +667,16 @@ def test_the_3m_plan_runs_the_3m_grid_once_claim_d_first_swimmer_last_to_its_own
     plan = REPO / "scripts" / "campaign_3m.plan"
     header = " ".join(line.lstrip("# ").rstrip("\\ ") for line in plan.read_text().splitlines()[3:5])
     assert header == ('scripts/sweep.sh --plan scripts/campaign_3m.plan --seeds "1 2 3 4 5" --seeds-per-process 5 '
-                      f"--workers 2 --results results/{results.STORE_3M} --out ~/campaign/grid3m -- "
-                      f"--total-timesteps {results.STEPS_3M}")
+                      f"--workers 2 --results results/{report.STORE_3M} --out ~/campaign/grid3m -- "
+                      f"--total-timesteps {report.STEPS_3M}")
     dry_run = subprocess.run(["bash", str(REPO / "scripts" / "sweep.sh"), "--plan", str(plan), "--seeds", "1 2 3 4 5",
                               "--seeds-per-process", "5", "--out", str(tmp_path), "--dry-run", "--",
-                              "--total-timesteps", str(results.STEPS_3M)], capture_output=True, text=True, timeout=60)
+                              "--total-timesteps", str(report.STEPS_3M)], capture_output=True, text=True, timeout=60)
     assert dry_run.returncode == 0, dry_run.stderr
     lines = dry_run.stdout.splitlines()
     planned = [(line.split(" --env ")[1].split()[0], line.split(" --exp-name ")[1].split()[0]) for line in lines]
-    cells = [(env, agent) for grid in results.GRIDS_3M.values() for env in grid.tasks for agent in grid.agents]
+    cells = [(env, agent) for grid in report.GRIDS_3M.values() for env in grid.tasks for agent in grid.agents]
     assert len(planned) == len(set(planned)) == 20 and set(planned) == set(cells)
     assert {agent for _, agent in planned[:6]} == {"ee_interval", "ee_first_exp"}
     assert [agent for _, agent in planned[12:15]] == ["ppo"] * 3 and {env for env, _ in planned[15:]} == {"Swimmer-v5"}
-    assert all(line.endswith(f" --total-timesteps {results.STEPS_3M}") for line in lines)
+    assert all(line.endswith(f" --total-timesteps {report.STEPS_3M}") for line in lines)
