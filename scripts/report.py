@@ -14,11 +14,12 @@ tables next to --out (results/{grid}.png, .md, .csv), the across-task scores nor
   which were started over from step 0 (STORE/started_over.json, below);
 - each grid's progress: runs done of its total, and the (task, agent) cells missing or short of seeds,
   with the seeds present;
-- the paper's Sec. 5.2 claims, then those of its Figs. 4 and 5, each answered yes, no or
-  unclear by the rule stated beside it, from the numbers present, and `pending (k of n runs)` until every run
-  the claim needs is in; then our question of adaptive nu (does ee_adaptive match ee_first_exp and ee_interval?) the
-  same way, and ours of ee_imitate_only (EE's imitation reward from the first step, --explore-steps 0: does it
-  match ee_first_exp, and beat ppo_gasil?), which tells EE's reward from its staged start;
+- the paper's Sec. 5.2 claims, then those of its Figs. 4 and 5, each answered yes, no or unclear by the rule
+  stated beside it (its row of SEC_5_2 or FIGS_4_5), from the numbers present, and `pending (k of n runs)` until
+  every run the claim needs is in; then our question of adaptive nu (does ee_adaptive match ee_first_exp and
+  ee_interval?) the same way, and ours of ee_imitate_only (EE's imitation reward from the first step,
+  --explore-steps 0: does it match ee_first_exp, and beat ppo_gasil?), which tells EE's reward from its staged
+  start;
 - each agent's final policy taking its mean action (the scripts' deterministic evaluation) beside its training
   return, with P(> ppo_gasil) by evaluation: whether an answer hangs on how wide each policy is;
 - each grid's figure and plot.py's tables; for the two grids of ours (adaptive, imitate), also the probability
@@ -47,7 +48,7 @@ import subprocess
 import sys
 from collections import Counter
 from pathlib import Path
-from typing import NamedTuple
+from typing import Callable, NamedTuple
 
 import numpy as np
 
@@ -118,6 +119,173 @@ GRIDS_3M = {
 WINDOW, SHOWS, SHOWS_NOT = 50_000, 4, 1
 
 Records = dict[tuple[str, str, int], dict]  # (env, agent, seed) -> record
+
+
+# ======== The claims: each page's table of them, every rule as data ====================================
+class Page(NamedTuple):
+    """What a page's claims are answered from: its grids' records, each task's random-policy return and the std of
+    its episodes' returns, and on the 3M page the 1M grid's records and page, which its question 4 quotes."""
+    records: Records
+    randoms: dict[str, float] = {}
+    stds: dict[str, float] = {}
+    records_1m: Records = {}
+    page_1m: str = ""
+
+
+class Answer(NamedTuple):
+    """A claim's answer (yes, no, unclear, `pending (k of n runs)`, or a question's own words), the evidence the
+    page shows below its rule, and what its rule's text quotes of the answer (claim (d): its second part's)."""
+    answer: str
+    evidence: list[str]
+    quoted: dict[str, str] = {}
+
+
+class Claim(NamedTuple):
+    """A row of a page's table of claims. The page prints `heading`, then the answer, then `rule`: its text with
+    each {NAME} filled from RULE_VALUES (the constants `answer` applies), from `terms`, from the page (page_1m) and
+    from what the answer quotes."""
+    id: str  # its name in its table: the claim's letter, the question's number, or the baseline it is asked against
+    heading: str  # the claim in the paper's words (our question, for ours), as the page heads it
+    rule: str
+    answer: Callable[[Page], Answer]
+    terms: dict[str, str] = {}  # the agents the rule's text names, where one rule serves several claims
+
+
+# The constants the rules' texts name, by the names they use there: formatted into each rule as the page prints it,
+# from the same constants the answers apply (WINDOW as the page writes steps).
+RULE_VALUES = {"EQUIVALENCE_MARGIN": EQUIVALENCE_MARGIN, "RANDOM_STDS": RANDOM_STDS,
+               "MAX_PAIRS_OUT_OF_ORDER": MAX_PAIRS_OUT_OF_ORDER, "WINDOW": f"{WINDOW // 1000}k", "SHOWS": SHOWS,
+               "SHOWS_NOT": SHOWS_NOT, "STEPS": STEPS, "FINAL_START": final_start(STEPS)}
+
+
+def and_list(names: list[str]) -> str:
+    """'a, b and c'."""
+    return f"{', '.join(names[:-1])} and {names[-1]}"
+
+
+AT_OR_ABOVE = ("no if any task's P(ee_first_exp > ee_interval) has a 95% CI below 0.5; yes if none does and every "
+               "estimate is at least 0.5; else unclear.")  # at_or_above's rule
+CLAIM_A_RULE = ("yes if, on each of Hopper, Walker2d and HalfCheetah, both EE agents' P(EE > baseline) over each of "
+                "{baselines} has a 95% CI above 0.5; no if any has a CI below 0.5; else unclear.")
+EQUIVALENCE_RULE = ("yes if, {who}, the Welch 95% CI of mean final return (agent) - (ppo_gasil) {where} lies within the "
+                    "margin, ±{EQUIVALENCE_MARGIN:.0%} of ppo_gasil's gain over the random policy there; no if any "
+                    "lies wholly outside it (a clear gap); else unclear.")
+VERSUS_RULE = ("over Hopper, Walker2d and HalfCheetah together, P({agent} > {baseline}) (the chance that a seed of "
+               "{agent} ends above a seed of it on the same task, averaged over the tasks): beats it if its 95% CI "
+               "lies above 0.5, falls short of it if below 0.5, else level: no difference shown (which at 5 seeds a "
+               "task does not rule out a modest one either way). Task by task, the table at the end of this page.")
+
+SEC_5_2 = [  # the 1M page: the paper's Sec. 5.2
+    Claim("a", "(a) EE beats PPO, PPO+RND and PPO+GASIL on Walker2d, Hopper and HalfCheetah", CLAIM_A_RULE,
+          lambda page: claim_a(page.records, BASELINES), {"baselines": and_list(BASELINES)}),
+    Claim("b", "(b) EE is about GASIL's level on Swimmer", EQUIVALENCE_RULE,
+          lambda page: equivalence(page.records, page.randoms, EE_AGENTS, [SWIMMER]),
+          {"who": "for both EE agents", "where": "on Swimmer"}),
+    Claim("c", "(c) Every agent fails on Ant and Humanoid",
+          "an agent fails on a task if its mean final return is below the random policy's return + {RANDOM_STDS} "
+          "stds of the random policy's episode returns (results/random_returns.json): the level a random policy's "
+          "episodes often reach. yes if every agent's 95% CI (of the mean over its seeds) lies below that on both "
+          "Ant and Humanoid; no if any agent's lies wholly above it; else unclear.",
+          lambda page: claim_c(page.records, page.randoms, page.stds)),
+    Claim("d", "(d) EE_interval drops in its exploration stage, and EE_first_exp ends at or above EE_interval",
+          "two parts. EE_interval drops in its exploration stage: unclear in these runs. At 1M steps the interval "
+          "schedule (ee_ppo.py's period 1M, duty 0.25) holds one period, exploring 0-250k and imitating 250k-1M, so "
+          "there is no exploration stage after an imitation stage to drop in; that needs runs past 1M steps. "
+          "EE_first_exp ends at or above EE_interval: **{second_part}**, by the rule: on Hopper, Walker2d, "
+          "HalfCheetah and Swimmer (where the paper's agents learn; on Ant and Humanoid an order of failures says "
+          "nothing), " + AT_OR_ABOVE + " The claim: no if the second part is no, else unclear, as the first cannot "
+          "be seen (pending while the second part is).",
+          lambda page: claim_d(page.records)),
+]
+FIGS_4_5 = [  # the 1M page: the paper's Figs. 4 and 5 (Secs. 5.3-5.4)
+    Claim("a", "(a) EE_first_exp beats random exploration, which beats none (Fig. 4)",
+          "yes if, on each of Hopper, Walker2d and HalfCheetah, P(ee_first_exp > ee_random_exp), "
+          "P(ee_random_exp > ee_no_exp) and P(ee_first_exp > ee_no_exp) all have 95% CIs above 0.5; no if any has a "
+          "CI below 0.5; else unclear.",
+          lambda page: ablation_claim_a(page.records)),
+    Claim("b", "(b) Direct mixing with beta = 1 is about GASIL's level (Fig. 5)", EQUIVALENCE_RULE,
+          lambda page: equivalence(page.records, page.randoms, ["direct_b1"], MAIN_TASKS),
+          {"who": "for direct_b1", "where": "on each of Hopper, Walker2d and HalfCheetah"}),
+    Claim("c", "(c) The larger beta, the worse direct mixing gets (Fig. 5)",
+          "yes if, on each of Hopper, Walker2d and HalfCheetah, P(direct_b1 > direct_b16) has a 95% CI above 0.5 and "
+          "the five means fall as beta rises (1, 2, 4, 8, 16) but for at most {MAX_PAIRS_OUT_OF_ORDER} of the ten "
+          "pairs of betas, where the larger beta's mean is above the smaller's; no if on any task "
+          "P(direct_b1 > direct_b16) has a CI below 0.5 (direct_b16 clearly above direct_b1); else unclear.",
+          lambda page: direct_claim_c(page.records)),
+    Claim("d", "(d) Every direct variant is below EE_first_exp (Figs. 3 and 5)",
+          "yes if, on each of Hopper, Walker2d and HalfCheetah, P(ee_first_exp > direct_bX) has a 95% CI above 0.5 "
+          "for every beta X in 1, 2, 4, 8, 16; no if any has a CI below 0.5; else unclear.",
+          lambda page: direct_claim_d(page.records)),
+]
+
+
+def versus(agent: str, baseline: str) -> Claim:
+    """Our question of an agent, against one baseline (versus_answer)."""
+    return Claim(baseline, f"Against {baseline}", VERSUS_RULE, lambda page: versus_answer(page.records, agent, baseline),
+                 {"agent": agent, "baseline": baseline})
+
+
+ADAPTIVE = [versus("ee_adaptive", baseline) for baseline in GRIDS["adaptive"].baselines]  # the 1M page: ours
+IMITATE = [versus("ee_imitate_only", baseline) for baseline in GRIDS["imitate"].baselines]  # the 1M page: ours
+
+
+def holds_at_3m(agent: str, baseline: str) -> Claim:
+    """Question 4 of the 3M page, against one baseline (imitation_holds)."""
+    return Claim(
+        f"4 {baseline}", f"4. The 1M finding at 3M steps: {agent} against {baseline}",
+        "the 1M question's rule ([{page_1m}]({page_1m})): over Hopper, Walker2d and HalfCheetah together, "
+        "P({agent} > {baseline}), the chance that a seed of {agent} ends above a seed of {baseline} on the same "
+        "task, averaged over the tasks: beats it if its 95% CI lies above 0.5, falls short of it if below 0.5, else "
+        "level: no difference shown. Asked of the 3M runs' final returns (their last 10% of steps), of the same runs "
+        "at 1M (each seed's mean of its 10k-step bins over {FINAL_START:,}-{STEPS:,}, the steps a 1M run's final "
+        "return covers) and, quoted, of the 1M grid. The finding holds if the 3M answer is the 1M grid's, else it "
+        "changes. The answer at 1M within these runs says what is not the longer training's: a 3M run at 1M is not "
+        "a 1M run at its end. Its learning rate anneals over 3M steps, so at 1M it is still 2/3 of its start (2e-4 "
+        "of 3e-4) where a 1M run's has reached 0, and over the first 1M steps it averages 5/6 of the start against a "
+        "1M run's 1/2: larger policy steps throughout, and none of the small last ones that end a 1M run (RND's "
+        "predictor and GASIL's discriminator keep their rates in both). Where the runs' flags say envpool stepped "
+        "them (the 1M grid ran on Gymnasium's envs), the backend differs too "
+        "([speed.md](speed.md#does-the-envpool-backend-learn-the-same)). Where the answer at 1M within these runs "
+        "is not the 1M grid's, the schedule or the backend moved it, and the 3M answer is to be read against the "
+        "former.",
+        lambda page: imitation_holds(page.records, page.records_1m, agent, baseline, page.page_1m),
+        {"agent": agent, "baseline": baseline})
+
+
+QUESTIONS_3M = [  # the 3M page
+    Claim("1", "1. (d), first part, at 3M steps: EE_interval drops in its later exploration stages and climbs after "
+          "each",
+          "for each seed of ee_interval and each exploration stage after its first (from the run's own --period and "
+          "--duty; at ee_ppo.py's defaults, 1M and 0.25, the stages 1M-1.25M and 2M-2.25M), its return in a window "
+          "of steps is the mean of its record's 10k-step bins there, each bin the mean return of the episodes that "
+          "end in it. The seed drops in the stage if its return over the stage's last {WINDOW} steps is below its "
+          "return over the {WINDOW} steps before the stage starts, and climbs after it if its return over the "
+          "{WINDOW} steps before the next stage starts (after the last stage, the run's last {WINDOW}) is above the "
+          "stage's last {WINDOW}; a window without episodes shows neither. A seed shows the claim if it drops and "
+          "climbs in every later stage; a task shows it if at least {SHOWS} of its 5 seeds do, does not if at most "
+          "{SHOWS_NOT} does, else it is unclear. yes if Hopper, Walker2d and HalfCheetah each show it; no if any of "
+          "them does not; else unclear. With no effect (the five windows' returns exchangeable) a seed shows it 2 "
+          "times in 15, and {SHOWS} or more of 5 seeds 1 time in 700. Swimmer's seeds, once in, are counted below "
+          "and not in the answer.",
+          lambda page: interval_drops(page.records)),
+    Claim("2", "2. (d), second part, at 3M steps: EE_first_exp ends at or above EE_interval",
+          "the 1M rule of claim (d)'s second part, on the 3M runs' final returns (their last 10% of steps), on "
+          "Hopper, Walker2d and HalfCheetah: " + AT_OR_ABOVE + " The 1M rule took Swimmer as well; here its row, "
+          "once its runs are in, is shown and not counted, so that the answer waits only for the three tasks. Beside "
+          "it, P over the three tasks together (the per-task chances averaged), with its CI.",
+          lambda page: first_exp_at_or_above_3m(page.records)),
+    Claim("3", "3. (a) at 3M steps: EE beats PPO and PPO+GASIL on Walker2d, Hopper and HalfCheetah",
+          "the 1M rule of claim (a), on the 3M runs' final returns (their last 10% of steps), against the two "
+          "baselines this grid runs (not ppo_rnd): " + CLAIM_A_RULE,
+          lambda page: claim_a(page.records, BASELINES_3M), {"baselines": and_list(BASELINES_3M)}),
+    *[holds_at_3m("ee_imitate_only", baseline) for baseline in GRIDS["imitate"].baselines],
+]
+
+
+def answered(claim: Claim, page: Page) -> tuple[str, str, list[str]]:
+    """A claim's answer from the page's records, its rule as the page prints it, and its evidence."""
+    answer, evidence, quoted = claim.answer(page)
+    return answer, claim.rule.format(**RULE_VALUES, **claim.terms, page_1m=page.page_1m, **quoted), evidence
 
 
 def load_records(store: Path, grids: dict[str, Grid] = GRIDS, steps: int = STEPS) -> tuple[Records, int]:
@@ -205,22 +373,15 @@ def above_half(found: list[tuple[float, float, float]]) -> str:
             "no" if any(high < 0.5 for _, _, high in found) else "unclear")
 
 
-def claim_a(records: Records, baselines: list[str] = BASELINES) -> tuple[str, str, list[str]]:
+def claim_a(records: Records, baselines: list[str]) -> Answer:
     found, table = improvement_table(records, MAIN_TASKS, EE_AGENTS, baselines)
     answer = pending(records, EE_AGENTS + baselines, MAIN_TASKS) or above_half(found)  # pending, else all have CIs
-    rule = ("yes if, on each of Hopper, Walker2d and HalfCheetah, both EE agents' P(EE > baseline) over each of "
-            f"{', '.join(baselines[:-1])} and {baselines[-1]} has a 95% CI above 0.5; no if any has a CI below 0.5; "
-            "else unclear.")
-    return answer, rule, table
+    return Answer(answer, table)
 
 
-def equivalence(records: Records, randoms: dict[str, float], agents: list[str], tasks: list[str], who: str,
-                where: str) -> tuple[str, str, list[str]]:
+def equivalence(records: Records, randoms: dict[str, float], agents: list[str], tasks: list[str]) -> Answer:
     """Is each agent about ppo_gasil's level on each task: the Welch 95% CI of the difference of mean final returns
-    within ±EQUIVALENCE_MARGIN of ppo_gasil's gain over the random policy there? (answer, rule, evidence)"""
-    rule = (f"yes if, {who}, the Welch 95% CI of mean final return (agent) - (ppo_gasil) {where} lies within the "
-            f"margin, ±{EQUIVALENCE_MARGIN:.0%} of ppo_gasil's gain over the random policy there; no if any lies "
-            f"wholly outside it (a clear gap); else unclear.")
+    within ±EQUIVALENCE_MARGIN of ppo_gasil's gain over the random policy there?"""
     answer, lines, within, outside = pending(records, agents + ["ppo_gasil"], tasks), [], [], []
     for env in tasks:
         gasil = finals(records, env, "ppo_gasil")
@@ -242,14 +403,10 @@ def equivalence(records: Records, randoms: dict[str, float], agents: list[str], 
                          f"{high:+.1f}], p = {p:.2f} ({len(ends)} vs {len(gasil)} seeds)")
     if not answer:
         answer = "yes" if all(within) else "no" if any(outside) else "unclear"
-    return answer, rule, lines
+    return Answer(answer, lines)
 
 
-def claim_b(records: Records, randoms: dict[str, float]) -> tuple[str, str, list[str]]:
-    return equivalence(records, randoms, EE_AGENTS, [SWIMMER], "for both EE agents", "on Swimmer")
-
-
-def claim_c(records: Records, randoms: dict[str, float], stds: dict[str, float]) -> tuple[str, str, list[str]]:
+def claim_c(records: Records, randoms: dict[str, float], stds: dict[str, float]) -> Answer:
     lines, below, above = [], [], []
     for env in FAILING_TASKS:
         threshold = randoms[env] + RANDOM_STDS * stds[env]
@@ -274,11 +431,7 @@ def claim_c(records: Records, randoms: dict[str, float], stds: dict[str, float])
     answer = pending(records, plot.FIGURES["3"], FAILING_TASKS)
     if not answer:
         answer = "yes" if all(below) else "no" if any(above) else "unclear"
-    rule = (f"an agent fails on a task if its mean final return is below the random policy's return + {RANDOM_STDS} "
-            f"stds of the random policy's episode returns (results/random_returns.json): the level a random "
-            f"policy's episodes often reach. yes if every agent's 95% CI (of the mean over its seeds) lies below that "
-            f"on both Ant and Humanoid; no if any agent's lies wholly above it; else unclear.")
-    return answer, rule, lines
+    return Answer(answer, lines)
 
 
 def at_or_above(found: list[tuple[float, float, float]]) -> str:
@@ -288,36 +441,19 @@ def at_or_above(found: list[tuple[float, float, float]]) -> str:
             "yes" if all(estimate >= 0.5 for estimate, _, _ in found) else "unclear")
 
 
-def claim_d(records: Records) -> tuple[str, str, list[str]]:
+def claim_d(records: Records) -> Answer:
     found, table = improvement_table(records, ORDER_TASKS, ["ee_first_exp"], ["ee_interval"])
     order = pending(records, EE_AGENTS, ORDER_TASKS) or at_or_above(found)
     answer = "no" if order == "no" else order if order.startswith("pending") else "unclear"
-    rule = ("two parts. EE_interval drops in its exploration stage: unclear in these runs. At 1M steps the interval "
-            "schedule (ee_ppo.py's period 1M, duty 0.25) holds one period, exploring 0-250k and imitating 250k-1M, "
-            "so there is no exploration stage after an imitation stage to drop in; that needs runs past 1M steps. "
-            f"EE_first_exp ends at or above EE_interval: **{order}**, by the rule: on Hopper, Walker2d, HalfCheetah "
-            "and Swimmer (where the paper's agents learn; on Ant and Humanoid an order of failures says nothing), "
-            "no if any task's P(ee_first_exp > ee_interval) has a 95% CI below 0.5; yes if none does and every "
-            "estimate is at least 0.5; else unclear. The claim: no if the second part is no, else unclear, as the "
-            "first cannot be seen (pending while the second part is).")
-    return answer, rule, table
+    return Answer(answer, table, {"second_part": order})
 
 
-def ablation_claim_a(records: Records) -> tuple[str, str, list[str]]:
+def ablation_claim_a(records: Records) -> Answer:
     found, table = improvement_table(records, MAIN_TASKS, ABLATIONS[:-1], ABLATIONS[1:])
-    answer = pending(records, ABLATIONS, MAIN_TASKS) or above_half(found)
-    rule = ("yes if, on each of Hopper, Walker2d and HalfCheetah, P(ee_first_exp > ee_random_exp), "
-            "P(ee_random_exp > ee_no_exp) and P(ee_first_exp > ee_no_exp) all have 95% CIs above 0.5; no if any "
-            "has a CI below 0.5; else unclear.")
-    return answer, rule, table
+    return Answer(pending(records, ABLATIONS, MAIN_TASKS) or above_half(found), table)
 
 
-def direct_claim_b(records: Records, randoms: dict[str, float]) -> tuple[str, str, list[str]]:
-    return equivalence(records, randoms, ["direct_b1"], MAIN_TASKS, "for direct_b1",
-                       "on each of Hopper, Walker2d and HalfCheetah")
-
-
-def direct_claim_c(records: Records) -> tuple[str, str, list[str]]:
+def direct_claim_c(records: Records) -> Answer:
     found, table = improvement_table(records, MAIN_TASKS, [DIRECT[0]], [DIRECT[-1]])
     lines, out_of_order = [], []
     for env in MAIN_TASKS:
@@ -337,19 +473,12 @@ def direct_claim_c(records: Records) -> tuple[str, str, list[str]]:
         ends_apart = above_half(found)
         answer = ("yes" if ends_apart == "yes" and max(out_of_order) <= MAX_PAIRS_OUT_OF_ORDER else
                   "no" if ends_apart == "no" else "unclear")
-    rule = ("yes if, on each of Hopper, Walker2d and HalfCheetah, P(direct_b1 > direct_b16) has a 95% CI above 0.5 "
-            f"and the five means fall as beta rises (1, 2, 4, 8, 16) but for at most {MAX_PAIRS_OUT_OF_ORDER} of the "
-            "ten pairs of betas, where the larger beta's mean is above the smaller's; no if on any task "
-            "P(direct_b1 > direct_b16) has a CI below 0.5 (direct_b16 clearly above direct_b1); else unclear.")
-    return answer, rule, [*lines, "", *table]
+    return Answer(answer, [*lines, "", *table])
 
 
-def direct_claim_d(records: Records) -> tuple[str, str, list[str]]:
+def direct_claim_d(records: Records) -> Answer:
     found, table = improvement_table(records, MAIN_TASKS, ["ee_first_exp"], DIRECT)
-    answer = pending(records, ["ee_first_exp"] + DIRECT, MAIN_TASKS) or above_half(found)
-    rule = ("yes if, on each of Hopper, Walker2d and HalfCheetah, P(ee_first_exp > direct_bX) has a 95% CI above 0.5 "
-            "for every beta X in 1, 2, 4, 8, 16; no if any has a CI below 0.5; else unclear.")
-    return answer, rule, table
+    return Answer(pending(records, ["ee_first_exp"] + DIRECT, MAIN_TASKS) or above_half(found), table)
 
 
 def over_main_tasks(records: Records, agent: str, baseline: str, at: int | None = None) -> tuple[float, float, float]:
@@ -361,7 +490,7 @@ def over_main_tasks(records: Records, agent: str, baseline: str, at: int | None 
     return probability_with_ci(x, y)
 
 
-def versus_answer(records: Records, agent: str, baseline: str, at: int | None = None) -> tuple[str, str, list[str]]:
+def versus_answer(records: Records, agent: str, baseline: str, at: int | None = None) -> Answer:
     """A question of ours (ee_adaptive's; ee_imitate_only's), against one baseline: over_main_tasks' P(agent >
     baseline) and its CI (with `at`, at that step)."""
     answer = pending(records, [agent, baseline], MAIN_TASKS)
@@ -371,11 +500,7 @@ def versus_answer(records: Records, agent: str, baseline: str, at: int | None = 
         answer = "beats it" if low > 0.5 else "falls short of it" if high < 0.5 else "level: no difference shown"
         lines.append(f"- P({agent} > {baseline}) over the three tasks: {with_ci(estimate, low, high, 2)} "
                      f"(3 tasks × 5 vs 5 seeds)")
-    rule = (f"over Hopper, Walker2d and HalfCheetah together, P({agent} > {baseline}) (the chance that a seed "
-            f"of {agent} ends above a seed of it on the same task, averaged over the tasks): beats it if its 95% "
-            "CI lies above 0.5, falls short of it if below 0.5, else level: no difference shown (which at 5 seeds a "
-            "task does not rule out a modest one either way). Task by task, the table at the end of this page.")
-    return answer, rule, lines
+    return Answer(answer, lines)
 
 
 def window_return(record: dict, start: int, end: int) -> float:
@@ -519,11 +644,12 @@ def evaluation(records: Records) -> list[str]:
     return lines
 
 
-def claim_section(title: str, intro: str, answered: list[tuple[str, tuple[str, str, list[str]]]]) -> list[str]:
+def claim_section(title: str, intro: str, claims: list[Claim], page: Page) -> list[str]:
     """A heading and its paragraph, then each claim's heading, answer, rule and evidence."""
     lines = [f"## {title}", "", intro]
-    for heading, (answer, rule, evidence) in answered:
-        lines += ["", f"### {heading}", "", f"Answer: **{answer}**.", "", f"Rule: {rule}", "", *evidence]
+    for claim in claims:
+        answer, rule, evidence = answered(claim, page)
+        lines += ["", f"### {claim.heading}", "", f"Answer: **{answer}**.", "", f"Rule: {rule}", "", *evidence]
     return lines
 
 
@@ -534,26 +660,14 @@ def claims(records: Records, randoms: dict[str, float], stds: dict[str, float]) 
              "a seed of B (ties half), with its 95% stratified-bootstrap CI (rliable, 2,000 resamples) where each "
              "has 5 seeds. Where an answer differs from the paper, [docs/discussion.md](discussion.md) (written by "
              "hand, not made here) says what the runs show and what could explain it.")
-    sec_5_2 = [("(a) EE beats PPO, PPO+RND and PPO+GASIL on Walker2d, Hopper and HalfCheetah", claim_a(records)),
-               ("(b) EE is about GASIL's level on Swimmer", claim_b(records, randoms)),
-               ("(c) Every agent fails on Ant and Humanoid", claim_c(records, randoms, stds)),
-               ("(d) EE_interval drops in its exploration stage, and EE_first_exp ends at or above EE_interval",
-                claim_d(records))]
-    figs_4_5 = [("(a) EE_first_exp beats random exploration, which beats none (Fig. 4)", ablation_claim_a(records)),
-                ("(b) Direct mixing with beta = 1 is about GASIL's level (Fig. 5)", direct_claim_b(records, randoms)),
-                ("(c) The larger beta, the worse direct mixing gets (Fig. 5)", direct_claim_c(records)),
-                ("(d) Every direct variant is below EE_first_exp (Figs. 3 and 5)", direct_claim_d(records))]
-    adaptive = [(f"Against {baseline}", versus_answer(records, "ee_adaptive", baseline))
-                for baseline in GRIDS["adaptive"].baselines]
-    imitate = [(f"Against {baseline}", versus_answer(records, "ee_imitate_only", baseline))
-               for baseline in GRIDS["imitate"].baselines]
-    return [*claim_section("Claims (paper Sec. 5.2)", intro, sec_5_2), "", *imitation_time(records), "",
+    page = Page(records, randoms, stds)
+    return [*claim_section("Claims (paper Sec. 5.2)", intro, SEC_5_2, page), "", *imitation_time(records), "",
             *claim_section("Claims of Figs. 4 and 5 (paper Secs. 5.3-5.4)",
                            "As above, on Hopper, Walker2d and HalfCheetah; ee_first_exp and ppo_gasil are the "
-                           "Fig. 3 grid's runs, not run again.", figs_4_5), "",
+                           "Fig. 3 grid's runs, not run again.", FIGS_4_5, page), "",
             *claim_section("Adaptive nu: does it match the paper's schedules without their constants? (ours)",
                            "ee_ppo.py --schedule adaptive (ours; not in the paper) beside the Fig. 3 grid's runs of "
-                           "the two schedules, on Hopper, Walker2d and HalfCheetah.", adaptive), "",
+                           "the two schedules, on Hopper, Walker2d and HalfCheetah.", ADAPTIVE, page), "",
             *claim_section("Imitation from the first step: EE's reward, or its staged start? (ours)",
                            "ee_ppo.py --schedule first_exp --explore-steps 0 (ee_imitate_only; not in the paper): "
                            "EE's imitation stage from the first step, nu = 0 throughout, its reward r_im alone (Eq. 7), "
@@ -564,7 +678,7 @@ def claims(records: Records, randoms: dict[str, float], stds: dict[str, float]) 
                            "short of it: the start matters. Against ppo_gasil: whether the reward alone beats GASIL's. "
                            "Answered on the three tasks of claim (a), where EE is said to win; its runs on Fig. 3's "
                            "other three tasks are in its figure and per-task table at the end of this page.",
-                           imitate), "",
+                           IMITATE, page), "",
             *evaluation(records)]
 
 
@@ -742,22 +856,10 @@ def later_stages(record: dict) -> list[tuple[int, int, int]]:
             if start + explore < run_end]
 
 
-def interval_drops(records: Records) -> tuple[str, str, list[str]]:
+def interval_drops(records: Records) -> Answer:
     """Question 1, claim (d)'s first part: seed by seed, does ee_interval's return drop in each later exploration
-    stage and climb after it? (answer, rule, evidence)"""
-    window = f"{WINDOW // 1000}k"
-    rule = (f"for each seed of ee_interval and each exploration stage after its first (from the run's own --period "
-            f"and --duty; at ee_ppo.py's defaults, 1M and 0.25, the stages 1M-1.25M and 2M-2.25M), its return in a "
-            f"window of steps is the mean of its record's 10k-step bins there, each bin the mean return of the "
-            f"episodes that end in it. The seed drops in the stage if its return over the stage's last {window} "
-            f"steps is below its return over the {window} steps before the stage starts, and climbs after it if its "
-            f"return over the {window} steps before the next stage starts (after the last stage, the run's last "
-            f"{window}) is above the stage's last {window}; a window without episodes shows neither. A seed shows "
-            f"the claim if it drops and climbs in every later stage; a task shows it if at least {SHOWS} of its 5 "
-            f"seeds do, does not if at most {SHOWS_NOT} does, else it is unclear. yes if Hopper, Walker2d and "
-            "HalfCheetah each show it; no if any of them does not; else unclear. With no effect (the five windows' "
-            f"returns exchangeable) a seed shows it 2 times in 15, and {SHOWS} or more of 5 seeds 1 time in 700. "
-            "Swimmer's seeds, once in, are counted below and not in the answer.")
+    stage and climb after it?"""
+    window = RULE_VALUES["WINDOW"]
     rows, counts, verdicts = [], [], {}
     for env in MAIN_TASKS + [SWIMMER]:
         group = cell_records(records, env, "ee_interval")
@@ -792,10 +894,10 @@ def interval_drops(records: Records) -> tuple[str, str, list[str]]:
                   "no" if "does not show it" in main else "unclear")
     table = [f"| task | seed | stage | return, the {window} before it | its last {window} | the {window} before the "
              "next stage (or the run's end) | drops | climbs after |", "|---|---|---|---|---|---|---|---|", *rows]
-    return answer, rule, [*counts, "", *table] if rows else ["No runs of ee_interval yet."]
+    return Answer(answer, [*counts, "", *table] if rows else ["No runs of ee_interval yet."])
 
 
-def first_exp_at_or_above_3m(records: Records) -> tuple[str, str, list[str]]:
+def first_exp_at_or_above_3m(records: Records) -> Answer:
     """Question 2, claim (d)'s second part at 3M: the 1M rule (at_or_above) on the three tasks, with Swimmer's row
     shown once in, and P over the three tasks together."""
     found, table = improvement_table(records, MAIN_TASKS, ["ee_first_exp"], ["ee_interval"])
@@ -806,25 +908,12 @@ def first_exp_at_or_above_3m(records: Records) -> tuple[str, str, list[str]]:
         answer = at_or_above(found)
         together = with_ci(*over_main_tasks(records, "ee_first_exp", "ee_interval"), 2)
         lines = [f"- P(ee_first_exp > ee_interval) over the three tasks: {together} (3 tasks × 5 vs 5 seeds)", ""]
-    rule = ("the 1M rule of claim (d)'s second part, on the 3M runs' final returns (their last 10% of steps), on "
-            "Hopper, Walker2d and HalfCheetah: no if any task's P(ee_first_exp > ee_interval) has a 95% CI below 0.5; "
-            "yes if none does and every estimate is at least 0.5; else unclear. The 1M rule took Swimmer as well; "
-            "here its row, once its runs are in, is shown and not counted, so that the answer waits only for the "
-            "three tasks. Beside it, P over the three tasks together (the per-task chances averaged), with its CI.")
-    return answer, rule, [*lines, *table]
+    return Answer(answer, [*lines, *table])
 
 
-def claim_a_3m(records: Records) -> tuple[str, str, list[str]]:
-    """Question 3: claim (a)'s 1M rule on the 3M runs, against the baselines this grid runs."""
-    answer, rule, table = claim_a(records, BASELINES_3M)
-    return answer, ("the 1M rule of claim (a), on the 3M runs' final returns (their last 10% of steps), against the "
-                    "two baselines this grid runs (not ppo_rnd): " + rule), table
-
-
-def imitation_holds(records: Records, records_1m: Records, baseline: str, page_1m: str) -> tuple[str, str, list[str]]:
+def imitation_holds(records: Records, records_1m: Records, agent: str, baseline: str, page_1m: str) -> Answer:
     """Question 4 against one baseline: our 1M finding's question (versus_answer) at 3M, at 1M within the 3M runs,
-    and, quoted, the 1M grid's answer; does the 3M answer keep the 1M grid's?"""
-    agent = "ee_imitate_only"
+    and, quoted, the 1M grid's answer (page_1m, its page, linked); does the 3M answer keep the 1M grid's?"""
     asked = [("At 3M steps (final returns)", versus_answer(records, agent, baseline)),
              (f"At 1M within these runs (each seed's bins over {final_start(STEPS):,}-{STEPS:,})",
               versus_answer(records, agent, baseline, at=STEPS)),
@@ -835,27 +924,12 @@ def imitation_holds(records: Records, records_1m: Records, baseline: str, page_1
               f"pending (the 1M grid: {in_1m.removeprefix('pending (')}" if in_1m.startswith("pending") else
               "holds" if at_3m == in_1m else "changes")
     lines = [f"- {label}: **{said}**" + (f"; {evidence[0][2:]}" if evidence else "")
-             for label, (said, _, evidence) in asked]
+             for label, (said, evidence, _) in asked]
     if not at_3m.startswith("pending"):
         lines += ["", f"| task | P({agent} > {baseline}) at 3M | at 1M within these runs |", "|---|---|---|"]
         lines += [f"| {env} | {with_ci(*improvement(records, env, agent, baseline), 2)} | "
                   f"{with_ci(*improvement(records, env, agent, baseline, at=STEPS), 2)} |" for env in MAIN_TASKS]
-    rule = (f"the 1M question's rule ([{page_1m}]({page_1m})): over Hopper, Walker2d and HalfCheetah together, "
-            f"P({agent} > {baseline}), the chance that a seed of {agent} ends above a seed of {baseline} on the "
-            "same task, averaged over the tasks: beats it if its 95% CI lies above 0.5, falls short of it if below "
-            "0.5, else level: no difference shown. Asked of the 3M runs' final returns (their last 10% of steps), of "
-            f"the same runs at 1M (each seed's mean of its 10k-step bins over {final_start(STEPS):,}-{STEPS:,}, the "
-            "steps a 1M run's final return covers) and, quoted, of the 1M grid. The finding holds if the 3M answer "
-            "is the 1M grid's, else it changes. The answer at 1M within these runs says what is not the longer "
-            "training's: a 3M run at 1M is not a 1M run at its end. Its learning rate anneals over 3M steps, so at "
-            "1M it is still 2/3 of its start (2e-4 of 3e-4) where a 1M run's has reached 0, and over the first 1M "
-            "steps it averages 5/6 of the start against a 1M run's 1/2: larger policy steps throughout, and none of "
-            "the small last ones that end a 1M run (RND's predictor and GASIL's discriminator keep their rates in "
-            "both). Where the runs' flags say envpool stepped them (the 1M grid ran on Gymnasium's envs), the "
-            "backend differs too ([speed.md](speed.md#does-the-envpool-backend-learn-the-same)). Where the answer "
-            "at 1M within these runs is not the 1M grid's, the schedule or the backend moved it, and the 3M answer "
-            "is to be read against the former.")
-    return answer, rule, lines
+    return Answer(answer, lines)
 
 
 def figure_3m(records: Records, out: Path, random_path: Path) -> list[str]:
@@ -905,15 +979,8 @@ def page_3m(store: Path, records: Records, left_out: int, out: Path, page_1m: st
              f"as on [{page_1m}]({page_1m}): the chance that a seed of A ends above a seed of B on the task (ties "
              "half), with its 95% stratified-bootstrap CI (rliable, 2,000 resamples) where each has 5 seeds. What "
              "the longer runs change in the 1M answers: [discussion.md](discussion.md#at-3m-steps), written by hand.")
-    questions = [
-        ("1. (d), first part, at 3M steps: EE_interval drops in its later exploration stages and climbs after each",
-         interval_drops(records)),
-        ("2. (d), second part, at 3M steps: EE_first_exp ends at or above EE_interval",
-         first_exp_at_or_above_3m(records)),
-        ("3. (a) at 3M steps: EE beats PPO and PPO+GASIL on Walker2d, Hopper and HalfCheetah", claim_a_3m(records)),
-        *[(f"4. The 1M finding at 3M steps: ee_imitate_only against {baseline}",
-           imitation_holds(records, records_1m, baseline, page_1m)) for baseline in GRIDS["imitate"].baselines]]
-    lines += ["", *claim_section("Questions at 3M steps", intro, questions)]
+    lines += ["", *claim_section("Questions at 3M steps", intro, QUESTIONS_3M,
+                                 Page(records, records_1m=records_1m, page_1m=page_1m))]
     return lines + figure_3m(records, out, random_path)
 
 

@@ -43,6 +43,13 @@ def make_doc(store):
     return made, out.read_text(encoding="utf-8") if out.exists() else ""
 
 
+def answered(table, claim_id, page):
+    """A claim of one of the page's tables (report.SEC_5_2, ...), answered as the page answers it: (answer, its rule
+    as the page prints it, evidence)."""
+    (claim,) = [claim for claim in table if claim.id == claim_id]
+    return report.answered(claim, page)
+
+
 def claim(doc, letter, issue=13):
     """The text of one of an issue's claims (13: Sec. 5.2's; 14: Figs. 4 and 5's), from its heading to the next."""
     section = doc.split({13: "\n## Claims (paper Sec. 5.2)\n", 14: "\n## Claims of Figs. 4 and 5"}[issue])[1]
@@ -317,7 +324,7 @@ def test_claim_a_is_yes_no_or_unclear_by_its_rule(store, gasil_on_walker, answer
             write_cell(store, env, agent, level + ends)
         write_cell(store, env, "ppo_gasil", (gasil_on_walker if env == "Walker2d-v5" else 120) + ends)
     records, _ = report.load_records(store)
-    assert report.claim_a(records)[0] == answer
+    assert answered(report.SEC_5_2, "a", report.Page(records))[0] == answer
 
 
 def test_a_complete_figs_4_5_store_where_the_paper_is_right_answers_yes_to_issue_14s_claims(store):
@@ -352,22 +359,23 @@ def test_a_complete_figs_4_5_store_where_the_paper_is_right_answers_yes_to_issue
 def test_issue_14s_claims_are_yes_no_or_unclear_by_their_rules(store, changes, answers):
     write_figs_4_5(store, changes)
     records, _ = report.load_records(store)
-    got = [report.ablation_claim_a(records), report.direct_claim_b(records, {env: RANDOM[env][0] for env in RANDOM}),
-           report.direct_claim_c(records), report.direct_claim_d(records)]
+    page = report.Page(records, {env: RANDOM[env][0] for env in RANDOM})
+    got = [answered(report.FIGS_4_5, claim_id, page) for claim_id in "abcd"]
     assert [answer for answer, _, _ in got] == answers.split()
 
 
 def test_issue_14s_claims_are_pending_until_their_own_cells_are_in(store):
     write_figs_4_5(store, {("Hopper-v5", "ee_no_exp"): [], ("HalfCheetah-v5", "direct_b16"): [90.0, 91.0, 92.0]})
     records, _ = report.load_records(store)
-    assert report.ablation_claim_a(records)[0] == "pending (40 of 45 runs)"
-    assert report.direct_claim_b(records, {env: RANDOM[env][0] for env in RANDOM})[0] == "yes"  # its cells are in
-    answer, _, evidence = report.direct_claim_c(records)
+    page = report.Page(records, {env: RANDOM[env][0] for env in RANDOM})
+    assert answered(report.FIGS_4_5, "a", page)[0] == "pending (40 of 45 runs)"
+    assert answered(report.FIGS_4_5, "b", page)[0] == "yes"  # its cells are in
+    answer, _, evidence = answered(report.FIGS_4_5, "c", page)
     assert answer == "pending (73 of 75 runs)"
     assert "| HalfCheetah-v5 | direct_b1 | 1.00 (no CI: <5 seeds) |" in evidence
     assert "- HalfCheetah-v5: mean final return direct_b1 123.0; direct_b2 113.0; direct_b4 103.0; direct_b8 83.0; " \
            "direct_b16 91.0; pairs of betas with the larger beta's mean above: 1 of 10" in evidence
-    assert report.direct_claim_d(records)[0] == "pending (88 of 90 runs)"
+    assert answered(report.FIGS_4_5, "d", page)[0] == "pending (88 of 90 runs)"
 
 
 @pytest.mark.parametrize("adaptive, answer", [
@@ -380,13 +388,13 @@ def test_issue_15s_question_is_answered_over_the_three_tasks_by_its_rule(store, 
         write_cell(store, env, "ee_adaptive", level + np.arange(1.0, 6.0))
         write_cell(store, env, "ee_first_exp", 500 + np.arange(1.0, 6.0))
     records, _ = report.load_records(store)
-    got, _, evidence = report.versus_answer(records, "ee_adaptive", "ee_first_exp")
+    got, _, evidence = answered(report.ADAPTIVE, "ee_first_exp", report.Page(records))
     assert got == answer
     assert evidence[0].startswith("- P(ee_adaptive > ee_first_exp) over the three tasks: ")
     assert evidence[0].endswith(" (3 tasks × 5 vs 5 seeds)")
-    assert report.versus_answer(records, "ee_adaptive", "ee_interval")[0] == "pending (15 of 30 runs)"
+    assert answered(report.ADAPTIVE, "ee_interval", report.Page(records))[0] == "pending (15 of 30 runs)"
     del records[("HalfCheetah-v5", "ee_adaptive", 5)]
-    answer, _, evidence = report.versus_answer(records, "ee_adaptive", "ee_first_exp")
+    answer, _, evidence = answered(report.ADAPTIVE, "ee_first_exp", report.Page(records))
     assert (answer, evidence) == ("pending (29 of 30 runs)", [])
 
 
@@ -537,7 +545,7 @@ def test_question_1_counts_the_seeds_that_drop_in_the_later_stages_and_climb_aft
     if case.startswith("Hopper's seeds 4"):
         write_cell_3m(store, "Hopper-v5", "ee_interval", 1000.0, seeds=[4, 5])
     write_cell_3m(store, "Swimmer-v5", "ee_interval", 50.0)  # never drops: shown, not in the answer
-    got, rule, evidence = report.interval_drops(records_3m(store))
+    got, rule, evidence = answered(report.QUESTIONS_3M, "1", report.Page(records_3m(store)))
     assert got == answer
     assert "the 50k steps before the stage starts" in rule and "at least 4 of its 5 seeds" in rule
     assert any(line.startswith(f"- Hopper-v5: {hopper} seeds drop and climb in every later stage (1M-1.25M: ")
@@ -560,7 +568,7 @@ def test_question_2_is_the_1m_rule_of_claim_d_on_the_three_tasks_with_swimmer_sh
         write_cell_3m(store, env, "ee_interval", interval_on_walker if env == "Walker2d-v5" else 1000.0)
     write_cell_3m(store, "Swimmer-v5", "ee_first_exp", 10.0)  # far below ee_interval: not counted
     write_cell_3m(store, "Swimmer-v5", "ee_interval", 50.0)
-    got, _, evidence = report.first_exp_at_or_above_3m(records_3m(store))
+    got, _, evidence = answered(report.QUESTIONS_3M, "2", report.Page(records_3m(store)))
     assert got == answer
     assert evidence[0].startswith("- P(ee_first_exp > ee_interval) over the three tasks: ")
     assert "| Swimmer-v5 | ee_first_exp | 0.00 [0.00, 0.00] |" in evidence
@@ -572,7 +580,7 @@ def test_question_3_is_claim_a_against_ppo_and_gasil_without_ppo_rnd(store, gasi
         for agent, level in [("ppo", 100.0), ("ppo_gasil", gasil_on_cheetah if env == "HalfCheetah-v5" else 1200.0),
                              ("ee_interval", 2000.0), ("ee_first_exp", 2100.0)]:
             write_cell_3m(store, env, agent, level)
-    got, rule, table = report.claim_a_3m(records_3m(store))
+    got, rule, table = answered(report.QUESTIONS_3M, "3", report.Page(records_3m(store)))
     assert got == answer  # not pending: this grid has no ppo_rnd
     assert "over each of ppo and ppo_gasil has a 95% CI above 0.5" in rule
     assert table[0] == "| task | agent | P(> ppo) | P(> ppo_gasil) |"
@@ -591,16 +599,19 @@ def test_question_4_sets_the_3m_answer_beside_the_1m_grids_and_reads_1m_over_900
         write_cell_3m(store, env, "ee_imitate_only", at_3m, {(0, 900_000): 0.0, (900_000, 1_000_000): at_1m,
                                                              (1_000_000, 2_700_000): 0.0})
     one_m = report.load_records(store)[0]
-    got, rule, evidence = report.imitation_holds(records_3m(store), one_m, "ee_first_exp", "results.md")
+    def question_4(baseline, records_1m):
+        page = report.Page(records_3m(store), records_1m=records_1m, page_1m="results.md")
+        return answered(report.QUESTIONS_3M, f"4 {baseline}", page)
+
+    got, rule, evidence = question_4("ee_first_exp", one_m)
     assert got == answer
     assert "2/3 of its start" in rule
     assert evidence[0].startswith(f"- At 3M steps (final returns): **{'beats it' if at_3m > 1000 else 'falls short of it'}**")
     assert evidence[1].startswith("- At 1M within these runs (each seed's bins over 900,000-1,000,000): **beats it**")
     assert evidence[2].startswith("- The 1M grid ([results.md](results.md#imitation-from-the-first-step-ees-reward-or-"
                                   "its-staged-start-ours), its final returns): **beats it**")
-    assert report.imitation_holds(records_3m(store), {}, "ee_first_exp", "results.md")[0] == \
-        "pending (the 1M grid: 0 of 30 runs)"
-    assert report.imitation_holds(records_3m(store), one_m, "ppo_gasil", "results.md")[0] == "pending (15 of 30 runs)"
+    assert question_4("ee_first_exp", {})[0] == "pending (the 1M grid: 0 of 30 runs)"
+    assert question_4("ppo_gasil", one_m)[0] == "pending (15 of 30 runs)"
 
 
 def test_with_no_3m_records_the_3m_page_says_0_of_75_and_every_answer_pending_with_its_rule(store):
