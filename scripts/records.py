@@ -11,8 +11,8 @@ A run directory (named `{env}__{agent}__{seed}__{time}` by the agent scripts; th
   default; null for a bin with none), and, where the run logs them, `charts/nu`,
   `charts/buffer_return_max` and `losses/entropy` (the policy's, a value per update) averaged per bin in the
   same way;
-- final_return: the mean return of the episodes that end in the run's last 10% of steps (as
-  scripts/plot.py computes it), with the count of those episodes;
+- final_return: the mean return of the episodes that end in the run's last 10% of steps (final_return, below),
+  with the count of those episodes;
 - eval_return and eval_episodes, where the run logs `eval/episodic_return` (the agent scripts' deterministic
   evaluation after training): the mean return of those episodes and their count (a run without, e.g. one
   made before the scripts evaluated, has neither key);
@@ -25,6 +25,11 @@ A run directory (named `{env}__{agent}__{seed}__{time}` by the agent scripts; th
   that ran through). Its episodes after a resume are not those an uninterrupted run would have had (the
   environments start afresh), so a results table says which runs these are.
 An existing record is kept (a campaign goes on where its committed records end) unless --overwrite.
+
+The first stage of the results pipeline (drawn in scripts/report.py), and the home of what its later stages share:
+RUN_NAME (a run directory's name), record_path and record_paths (a store's layout), and the final-return rule
+(FINAL_SHARE, final_return, final_start), which scripts/plot.py, scripts/report.py, scripts/same_learning.py and
+scripts/same_numbers.py import from here (scripts/parity.py reads runs through plot.py).
 """
 
 import argparse

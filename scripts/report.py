@@ -2,6 +2,28 @@
 
     python scripts/report.py results --out docs/results.md
 
+The results pipeline, of which this script is the last stage:
+
+    run directory: an agent script's TensorBoard events, RUNS/{env}__{agent}__{seed}__{time}/
+        |
+        |  scripts/records.py RUNS --out STORE (scripts/sweep.sh --results STORE: each run as it ends)
+        v
+    a store of compact records, STORE/{env}/{agent}/seed{S}.json, committed:
+    results/ (the 1M grids), results/3m/ (the 3M grid), results/envpool/ (envpool), results/parity/ (CleanRL)
+        |
+        +-> scripts/report.py results ----> docs/results.md, docs/results_3m.md, and through plot.py
+        |                                   docs/results/{grid}.png, .md, .csv, _aggregate.csv
+        +-> scripts/plot.py FOLDER -------> OUT.png, .md, .csv, _aggregate.csv (run directories too)
+        +-> scripts/same_learning.py A B -> a table: do two stores learn the same? (docs/speed.md's)
+        +-> scripts/parity.py table ------> docs/parity.md's tables (run directories too)
+
+Written once, imported by every stage: scripts/records.py holds what a record is (RUN_NAME, record_path,
+record_paths) and the final-return rule (FINAL_SHARE, final_return, final_start); scripts/stats.py the
+statistics (bootstrap_ci, probability_of_improvement, probability_with_ci, iqm, interval, welch). The claims'
+rules are data here: each page's table of claims (SEC_5_2, FIGS_4_5, ADAPTIVE and IMITATE for the 1M page,
+QUESTIONS_3M for the 3M page), each row the claim's heading, its rule's text (the thresholds it applies
+formatted in from the constants, RULE_VALUES) and the function that answers it; the page prints from the table.
+
 Reads the compact records (scripts/records.py) in the store's layout, STORE/{env}/{agent}/seed{S}.json, and
 keeps those of a grid below: one of its agents on one of its tasks, seeds 1-5, 1,000,000 steps, episodic
 reward. Any other record is counted as left out; records a folder deeper, as results/parity/ holds, belong to
