@@ -1,5 +1,5 @@
-"""Helpers shared by the tests: run an agent script's main() in-process, read its TensorBoard events, write a
-compact record."""
+"""Helpers shared by the tests: run an agent script's main() in-process, read its TensorBoard events, run
+scripts/sweep.sh, write a run directory's events or a compact record, and records of known normalised scores."""
 
 import importlib
 import json
@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+from torch.utils.tensorboard import SummaryWriter
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
@@ -88,3 +89,37 @@ def write_record(folder: Path, env: str, agent: str, seed: int, final: float, nu
         **({} if resumes is None else {"resumes": list(resumes)}),
         "run_dir": f"{env}__{agent}__{seed}__1700000000"},
         indent=1) + "\n")
+
+
+SWEEP = str(REPO / "scripts" / "sweep.sh")
+
+
+def sweep(*args, env=None):
+    """Run scripts/sweep.sh with these arguments (and environment), as a user would."""
+    return subprocess.run(["bash", SWEEP, *args], capture_output=True, text=True, env=env, timeout=120)
+
+
+def write_run(folder, env, agent, seed, steps, returns, scalars=None, flags=None):
+    """A run directory as the agent scripts name and log it: the returns at the steps, and any more scalars (tag ->
+    (steps, values)); with flags (its TEXT tab's), a finished run: charts/SPS at its last step, as records.py asks."""
+    writer = SummaryWriter(str(folder / f"{env}__{agent}__{seed}__1700000000"))
+    for tag, (tag_steps, values) in {"charts/episodic_return": (steps, returns), **(scalars or {})}.items():
+        for step, value in zip(tag_steps, values):
+            writer.add_scalar(tag, value, step)
+    if flags:
+        writer.add_text("hyperparameters", "|param|value|\n|-|-|\n" + "\n".join(f"|{k}|{v}|" for k, v in flags.items()))
+        writer.add_scalar("charts/SPS", 1000, flags["total_timesteps"])
+    writer.close()
+
+
+# Per task: the random policy's return and PPO's mean final return (HalfCheetah's random return is negative).
+TASKS = {"Hopper-v5": (18.0, 1000.0), "Walker2d-v5": (2.0, 400.0), "HalfCheetah-v5": (-290.0, 1500.0)}
+SPREAD = [-0.2, -0.1, 0.0, 0.1, 0.2]  # each seed's offset in normalised score: symmetric, so IQM = mean
+
+
+def write_scores(folder, envs, agent, level, seeds=5, tasks=TASKS):
+    """An agent's records whose normalised scores (0 = random, 1 = PPO's mean) are level + SPREAD[seed]."""
+    for env in envs:
+        random_return, ppo_mean = tasks[env]
+        for seed, offset in enumerate(SPREAD[:seeds], start=1):
+            write_record(folder, env, agent, seed, random_return + (ppo_mean - random_return) * (level + offset))

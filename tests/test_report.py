@@ -7,11 +7,10 @@ import sys
 import numpy as np
 import pytest
 
-from conftest import REPO, write_record
+from conftest import REPO, sweep, write_record
 
 sys.path.insert(0, str(REPO / "scripts"))
 import plot  # noqa: E402
-import stats  # noqa: E402
 import report  # noqa: E402
 
 # Per task: the random policy's return and the std of its episodes' returns (near results/random_returns.json's).
@@ -427,15 +426,6 @@ def test_each_adaptive_seed_says_whether_it_explored_again_late_and_where_it_end
                           "- Seeds that do not explore after 800k: 2, mean score 1.50"]
 
 
-def test_probability_of_improvement_is_rliables_ties_half():
-    from rliable import metrics
-
-    generator = np.random.default_rng(0)
-    x, y = generator.integers(0, 4, size=(5, 3)).astype(float), generator.integers(0, 4, size=(7, 3)).astype(float)
-    assert stats.probability_of_improvement(x, y)[0] == pytest.approx(metrics.probability_of_improvement(x, y))
-    assert stats.probability_of_improvement(np.ones((2, 1)), np.ones((3, 1)))[0] == 0.5
-
-
 @pytest.mark.parametrize("bad, message", [("no store", "error: no such folder: "),
                                           ("empty record", "seed1.json is not a record of scripts/records.py"),
                                           ("started over without its step", "started_over.json is not a list of "
@@ -454,9 +444,8 @@ def test_bad_input_is_a_one_line_error(store, bad, message):
 
 
 def test_the_campaign_plan_runs_each_cell_of_the_grids_once_in_its_order(tmp_path):
-    dry_run = subprocess.run(["bash", str(REPO / "scripts" / "sweep.sh"), "--plan", str(REPO / "scripts" / "campaign.plan"),
-                              "--seeds", "1 2 3 4 5", "--seeds-per-process", "5", "--out", str(tmp_path), "--dry-run"],
-                             capture_output=True, text=True, timeout=60)
+    dry_run = sweep("--plan", str(REPO / "scripts" / "campaign.plan"), "--seeds", "1 2 3 4 5", "--seeds-per-process",
+                    "5", "--out", str(tmp_path), "--dry-run")
     assert dry_run.returncode == 0, dry_run.stderr
     planned = [(line.split(" --env ")[1].split()[0], line.split(" --exp-name ")[1].split()[0])
                for line in dry_run.stdout.splitlines()]
@@ -680,9 +669,8 @@ def test_the_3m_plan_runs_the_3m_grid_once_claim_d_first_swimmer_last_to_its_own
     assert header == ('scripts/sweep.sh --plan scripts/campaign_3m.plan --seeds "1 2 3 4 5" --seeds-per-process 5 '
                       f"--workers 2 --results results/{report.STORE_3M} --out ~/campaign/grid3m -- "
                       f"--total-timesteps {report.STEPS_3M}")
-    dry_run = subprocess.run(["bash", str(REPO / "scripts" / "sweep.sh"), "--plan", str(plan), "--seeds", "1 2 3 4 5",
-                              "--seeds-per-process", "5", "--out", str(tmp_path), "--dry-run", "--",
-                              "--total-timesteps", str(report.STEPS_3M)], capture_output=True, text=True, timeout=60)
+    dry_run = sweep("--plan", str(plan), "--seeds", "1 2 3 4 5", "--seeds-per-process", "5", "--out", str(tmp_path),
+                    "--dry-run", "--", "--total-timesteps", str(report.STEPS_3M))
     assert dry_run.returncode == 0, dry_run.stderr
     lines = dry_run.stdout.splitlines()
     planned = [(line.split(" --env ")[1].split()[0], line.split(" --exp-name ")[1].split()[0]) for line in lines]

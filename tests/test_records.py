@@ -1,0 +1,49 @@
+"""scripts/records.py: a finished run's compact record, from a real short run and from synthetic event files."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+
+from conftest import REPO, write_run
+
+
+def test_a_real_runs_record_holds_its_identity_curve_final_and_provenance_and_plots_as_its_events(tmp_path):
+    runs, records = tmp_path / "runs", tmp_path / "results"
+    flags = ["--total-timesteps", "2048", "--num-steps", "512", "--num-minibatches", "4", "--update-epochs", "2",
+             "--runs-dir", str(runs), "--seed", "3"]
+    assert subprocess.run([sys.executable, str(REPO / "ppo.py"), *flags], capture_output=True, timeout=300).returncode == 0
+    make = [sys.executable, str(REPO / "scripts" / "records.py"), str(runs), "--out", str(records), "--bin", "512"]
+    assert "1 made" in subprocess.run(make, capture_output=True, text=True, timeout=120).stdout
+    assert "0 made, 1 kept" in subprocess.run(make, capture_output=True, text=True, timeout=120).stdout
+    record = json.loads((records / "Hopper-v5" / "ppo" / "seed3.json").read_text())
+    assert (record["agent"], record["env"], record["seed"], record["steps"]) == ("ppo", "Hopper-v5", 3, 2048)
+    assert record["flags"]["num_steps"] == 512 and record["flags"]["episodic"] is True
+    assert len(record["curves"]["episodic_return"]) == 4 and record["final_episodes"] > 0
+    assert len(record["curves"]["entropy"]) == 4 and all(e is not None for e in record["curves"]["entropy"])  # an update a bin
+    assert record["eval_episodes"] == 10  # ppo.py's default evaluation after training, under its own tag
+    assert len(record["provenance"]["commit"]) == 40 and record["provenance"]["torch"]
+    assert record["resumes"] == []  # it ran through (test_reliability.py: a resumed one's)
+    tables = []
+    for source in (runs, records):  # the same table from the event files and from the record
+        out = tmp_path / source.name
+        subprocess.run([sys.executable, str(REPO / "scripts" / "plot.py"), str(source), "--out", str(out)], check=True,
+                       capture_output=True, timeout=120)
+        tables.append(out.with_suffix(".md").read_text())
+    assert tables[0] == tables[1] and f"| 1 | {record['final_return']:.1f} |" in tables[0]
+
+
+def test_a_record_holds_the_evaluation_after_training_where_the_run_has_one(tmp_path):
+    runs, records = tmp_path / "runs", tmp_path / "results"
+    steps, flags = 1000 * np.arange(1, 11), {"total_timesteps": 10_000, "num_envs": 1, "num_steps": 1000}
+    write_run(runs, "Hopper-v5", "ppo", 1, steps, np.ones(10), flags=flags,
+              scalars={"eval/episodic_return": (range(3), [10.0, 20.0, 60.0])})  # at steps 0, 1, 2, as the scripts log it
+    write_run(runs, "Hopper-v5", "ppo", 2, steps, np.ones(10), flags=flags)  # made before the scripts evaluated
+    made = subprocess.run([sys.executable, str(REPO / "scripts" / "records.py"), str(runs), "--out", str(records)],
+                          capture_output=True, text=True, timeout=120)
+    assert made.returncode == 0 and "2 made" in made.stdout, made.stdout + made.stderr
+    evaluated, older = (json.loads((records / "Hopper-v5" / "ppo" / f"seed{seed}.json").read_text()) for seed in (1, 2))
+    assert (evaluated["eval_return"], evaluated["eval_episodes"]) == (30.0, 3)
+    assert evaluated["final_return"] == older["final_return"] == 1.0  # the evaluation is not a training episode
+    assert not {"eval_return", "eval_episodes"} & older.keys()
