@@ -11,8 +11,8 @@ A run directory (named `{env}__{agent}__{seed}__{time}` by the agent scripts; th
   default; null for a bin with none), and, where the run logs them, `charts/nu`,
   `charts/buffer_return_max` and `losses/entropy` (the policy's, a value per update) averaged per bin in the
   same way;
-- final_return: the mean return of the episodes that end in the run's last 10% of steps (as
-  scripts/plot.py computes it), with the count of those episodes;
+- final_return: the mean return of the episodes that end in the run's last 10% of steps (final_return, below),
+  with the count of those episodes;
 - eval_return and eval_episodes, where the run logs `eval/episodic_return` (the agent scripts' deterministic
   evaluation after training): the mean return of those episodes and their count (a run without, e.g. one
   made before the scripts evaluated, has neither key);
@@ -25,6 +25,11 @@ A run directory (named `{env}__{agent}__{seed}__{time}` by the agent scripts; th
   that ran through). Its episodes after a resume are not those an uninterrupted run would have had (the
   environments start afresh), so a results table says which runs these are.
 An existing record is kept (a campaign goes on where its committed records end) unless --overwrite.
+
+The first stage of the results pipeline (drawn in scripts/report.py), and the home of what its later stages share:
+RUN_NAME (a run directory's name), record_path and record_paths (a store's layout), and the final-return rule
+(FINAL_SHARE, final_return, final_start), which scripts/plot.py, scripts/report.py, scripts/same_learning.py and
+scripts/same_numbers.py import from here (scripts/parity.py reads runs through plot.py).
 """
 
 import argparse
@@ -38,6 +43,7 @@ import numpy as np
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
 RUN_NAME = re.compile(r"^(?P<env>.+?)__(?P<agent>.+)__(?P<seed>\d+)__\d+(?:_\d+)?$")
+FINAL_SHARE = 0.1  # a run's final return: the mean return of the episodes that end in its last 10% of steps
 CURVES = {"episodic_return": "charts/episodic_return", "nu": "charts/nu", "buffer_return_max": "charts/buffer_return_max",
           "entropy": "losses/entropy"}
 
@@ -59,6 +65,28 @@ def binned(steps: np.ndarray, values: np.ndarray, bin_size: int, last_step: int)
     """The mean of the values logged in each bin of bin_size steps (bin i holds steps (i*b, (i+1)*b]), None if none."""
     bins = (np.maximum(steps, 1) - 1) // bin_size
     return [float(values[bins == i].mean()) if np.any(bins == i) else None for i in range(-(-last_step // bin_size))]
+
+
+def final_episodes(steps: np.ndarray) -> np.ndarray:
+    """Which of a run's episodes (by the steps they end at) its final return averages: those that end in its last
+    FINAL_SHARE of steps, the steps from (1 - FINAL_SHARE) of its last episode's end on."""
+    return steps >= (1 - FINAL_SHARE) * steps.max()
+
+
+def final_return(steps: np.ndarray, returns: np.ndarray) -> float:
+    """The mean return of the episodes that end in the run's last 10% of steps (FINAL_SHARE)."""
+    return float(returns[final_episodes(steps)].mean())
+
+
+def final_steps(end: int) -> int:
+    """How many of a run's first `end` steps are its last 10% (FINAL_SHARE), rounded down."""
+    return int(end * FINAL_SHARE)
+
+
+def final_start(end: int) -> int:
+    """The step after which the last 10% of a run's first `end` steps lie: where a final return read from a
+    record's bins starts."""
+    return end - final_steps(end)
 
 
 def record(run_dir: Path, bin_size: int) -> dict | None:
@@ -85,8 +113,7 @@ def record(run_dir: Path, bin_size: int) -> dict | None:
             steps, values = np.array([e.step for e in logged]), np.array([e.value for e in logged])
             curves[name] = binned(steps, values, bin_size, last_step)
             if name == "episodic_return":
-                last = steps >= 0.9 * steps.max()
-                final, episodes = float(values[last].mean()), int(last.sum())
+                final, episodes = final_return(steps, values), int(final_episodes(steps).sum())
     evaluation = {}
     if "eval/episodic_return" in scalars:
         returns = [e.value for e in events.Scalars("eval/episodic_return")]
@@ -104,7 +131,14 @@ def record(run_dir: Path, bin_size: int) -> dict | None:
 
 
 def record_path(out: Path, env: str, agent: str, seed: int) -> Path:
+    """Where a run's record goes in a store: OUT/{env}/{agent}/seed{seed}.json."""
     return out / env / agent / f"seed{seed}.json"
+
+
+def record_paths(store: Path) -> list[Path]:
+    """The records of a store, in path order: those in its own layout (record_path), not those a folder deeper,
+    which belong to another study (results/parity/) or grid (results/3m/)."""
+    return sorted(store.glob("*/*/seed*.json"))
 
 
 def main() -> None:
