@@ -50,8 +50,9 @@ tables next to --out (results/{grid}.png, .md, .csv), the across-task scores nor
 STORE/started_over.json, written by hand when it happens, lists the runs begun again from step 0: a stopped
 run whose checkpoint stayed on a machine that went away (run directories live outside the checkout, and a
 session on a new machine goes on from the committed records), as a JSON list of {"env", "agent", "seeds",
-"lost_at_step", "commit"}. A record never shows this (the second run knows nothing of the first), and a
-careful experimenter reports every repeated run, so the page names them.
+"lost_at_step", "commit"}, lost_at_step null where no step was kept (the machine took the run's console with
+it). A record never shows this (the second run knows nothing of the first), and a careful experimenter reports
+every repeated run, so the page names them.
 
 The 3M-step grid (Fig. 3's agents but ppo_rnd, on Hopper, Walker2d and HalfCheetah, then Swimmer; seeds 1-5,
 3,000,000 steps; scripts/campaign_3m.plan) has its own store, STORE/3m/{env}/{agent}/seed{S}.json, and its own
@@ -116,10 +117,10 @@ EE_AGENTS, BASELINES = ["ee_interval", "ee_first_exp"], plot.BASELINES  # claims
 ORDER_TASKS = MAIN_TASKS + [SWIMMER]  # claim (d): where the paper's agents learn, so an order of finals means something
 EQUIVALENCE_MARGIN = 0.2  # claim (b): "about GASIL's level" is within 20% of GASIL's gain over the random policy
 RANDOM_STDS = 2  # claim (c): failing is ending below the random return + 2 of its episodes' stds
-# Issue 14's claims, on MAIN_TASKS: the Fig. 4 ablations in the paper's order, best first, and the Fig. 5 betas.
+# The claims of Figs. 4 and 5, on MAIN_TASKS: the Fig. 4 ablations in the paper's order, best first, and the Fig. 5 betas.
 ABLATIONS = ["ee_first_exp", "ee_random_exp", "ee_no_exp"]
 DIRECT = ["direct_b1", "direct_b2", "direct_b4", "direct_b8", "direct_b16"]  # beta 1 to 16, rising
-MAX_PAIRS_OUT_OF_ORDER = 1  # claim 14 (c): of the ten pairs of betas, how many may have the larger beta's mean above
+MAX_PAIRS_OUT_OF_ORDER = 1  # Figs. 4-5 claim (c): of the ten pairs of betas, how many may have the larger beta's mean above
 
 # The 3M-step grid: its own store (STORE/3m, a folder deeper than the 1M grids', so that their loader never reads
 # it), steps, agents and tasks; Swimmer's cells are run last, if the machine has the time, and answer nothing.
@@ -756,8 +757,9 @@ def started_over(store: Path) -> list[str]:
     if not path.exists():
         return []
     try:
-        lost = [(entry["env"], entry["agent"], [int(seed) for seed in entry["seeds"]], int(entry["lost_at_step"]),
-                 str(entry["commit"])[:7]) for entry in json.loads(path.read_text())]
+        lost = [(entry["env"], entry["agent"], [int(seed) for seed in entry["seeds"]],
+                 None if entry["lost_at_step"] is None else int(entry["lost_at_step"]), str(entry["commit"])[:7])
+                for entry in json.loads(path.read_text())]
     except (ValueError, KeyError, TypeError) as error:
         sys.exit(f"error: {path} is not a list of {{env, agent, seeds, lost_at_step, commit}} "
                  f"({type(error).__name__}: {error})")
@@ -765,8 +767,9 @@ def started_over(store: Path) -> list[str]:
     return [f"- Started over from step 0: {runs} runs. Each was stopped with its checkpoint on a machine that went "
             "away, and ran again from the start on the next; the first run's steps are lost, and its record, if "
             "any, is the second run's: " + "; ".join(
-                f"{cell_seeds(env, agent, seeds)}, the first run "
-                f"stopped at step {step:,} (at `{commit}`)" for env, agent, seeds, step, commit in lost)]
+                f"{cell_seeds(env, agent, seeds)}, the first run stopped "
+                + ("at a step not recorded" if step is None else f"at step {step:,}") + f" (at `{commit}`)"
+                for env, agent, seeds, step, commit in lost)]
 
 
 def agent_changes(commits: list[str], repo: Path = REPO) -> str:

@@ -62,7 +62,7 @@ FIGS_4_5 = {"ee_first_exp": 1100, "ee_random_exp": 800, "ee_no_exp": 500, "ppo_g
 
 
 def write_figs_4_5(store, changes=None):
-    """Issue 14's cells on the main tasks, at FIGS_4_5's levels + seeds 1-5's spread of one; changes maps
+    """The Figs. 4 and 5 cells on the main tasks, at FIGS_4_5's levels + seeds 1-5's spread of one; changes maps
     (env, agent) to another level, or to a list of final returns (fewer seeds)."""
     for env in report.MAIN_TASKS:
         for agent, level in FIGS_4_5.items():
@@ -134,7 +134,8 @@ def test_a_partial_store_says_what_is_missing_and_claims_are_pending(store):
     write_cell(store / "parity", "Hopper-v5", "ppo", [1.0])  # another study's: not read
     (store / "started_over.json").write_text(json.dumps(  # checkpoints lost with a machine: ran again from step 0
         [{"env": "Hopper-v5", "agent": "ppo", "seeds": [1, 2], "lost_at_step": 268288, "commit": "abcdef0" + "1" * 33},
-         {"env": "Humanoid-v5", "agent": "ppo_rnd", "seeds": [4], "lost_at_step": 4096, "commit": "1234567"}]))
+         {"env": "Humanoid-v5", "agent": "ppo_rnd", "seeds": [4], "lost_at_step": 4096, "commit": "1234567"},
+         {"env": "Ant-v5", "agent": "ppo", "seeds": [3], "lost_at_step": None, "commit": "1234567"}]))
     made, doc = make_doc(store)
     assert made.returncode == 0, made.stderr
     assert "from the compact records (scripts/records.py) under" in doc
@@ -148,10 +149,11 @@ def test_a_partial_store_says_what_is_missing_and_claims_are_pending(store):
             "Hopper-v5 ee_first_exp seeds 1 2 3 at step 233,472 (at `1234567`, dirty tree), then 491,520 (at "
             "`7654321`)\n") in doc
     assert "- 1 records were made before scripts/records.py noted resumes: whether those runs were stopped" in doc
-    assert ("- Started over from step 0: 3 runs. Each was stopped with its checkpoint on a machine that went away, "
+    assert ("- Started over from step 0: 4 runs. Each was stopped with its checkpoint on a machine that went away, "
             "and ran again from the start on the next; the first run's steps are lost, and its record, if any, is the "
             "second run's: Hopper-v5 ppo seeds 1 2, the first run stopped at step 268,288 (at `abcdef0`); Humanoid-v5 "
-            "ppo_rnd seed 4, the first run stopped at step 4,096 (at `1234567`)\n") in doc
+            "ppo_rnd seed 4, the first run stopped at step 4,096 (at `1234567`); Ant-v5 ppo seed 3, the first run "
+            "stopped at a step not recorded (at `1234567`)\n") in doc
     fig3 = doc.split("- **Fig. 3: the five agents on the six tasks**: ")[1].split("\n- **")[0]
     assert fig3.splitlines() == [
         "10 of 150 runs; missing or short of seeds (agent: seeds present):",
@@ -668,9 +670,9 @@ def test_the_3m_plan_runs_the_3m_grid_once_claim_d_first_swimmer_last_to_its_own
     header = " ".join(line.lstrip("# ").rstrip("\\ ") for line in plan.read_text().splitlines()[3:5])
     assert header == ('scripts/sweep.sh --plan scripts/campaign_3m.plan --seeds "1 2 3 4 5" --seeds-per-process 5 '
                       f"--workers 2 --results results/{report.STORE_3M} --out ~/campaign/grid3m -- "
-                      f"--total-timesteps {report.STEPS_3M}")
+                      f"--total-timesteps {report.STEPS_3M} --env-backend envpool")
     dry_run = sweep("--plan", str(plan), "--seeds", "1 2 3 4 5", "--seeds-per-process", "5", "--out", str(tmp_path),
-                    "--dry-run", "--", "--total-timesteps", str(report.STEPS_3M))
+                    "--dry-run", "--", "--total-timesteps", str(report.STEPS_3M), "--env-backend", "envpool")
     assert dry_run.returncode == 0, dry_run.stderr
     lines = dry_run.stdout.splitlines()
     planned = [(line.split(" --env ")[1].split()[0], line.split(" --exp-name ")[1].split()[0]) for line in lines]
@@ -678,4 +680,4 @@ def test_the_3m_plan_runs_the_3m_grid_once_claim_d_first_swimmer_last_to_its_own
     assert len(planned) == len(set(planned)) == 20 and set(planned) == set(cells)
     assert {agent for _, agent in planned[:6]} == {"ee_interval", "ee_first_exp"}
     assert [agent for _, agent in planned[12:15]] == ["ppo"] * 3 and {env for env, _ in planned[15:]} == {"Swimmer-v5"}
-    assert all(line.endswith(f" --total-timesteps {report.STEPS_3M}") for line in lines)
+    assert all(line.endswith(f" --total-timesteps {report.STEPS_3M} --env-backend envpool") for line in lines)
