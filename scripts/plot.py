@@ -403,11 +403,17 @@ def write_plot(every_run: dict, agents: list[str], out: Path, points: int, title
         title_lines = textwrap.wrap(title, int(9 * figure.get_figwidth())) if title else []
         height = 3.2 * panel_rows + legend_height + 0.25 * len(title_lines)
         figure.set_size_inches(figure.get_figwidth(), height)
-        for row, labels in enumerate(reversed(rows_of_labels)):
-            figure.add_artist(figure.legend([handles[label] for label in labels], labels, loc="lower center",
-                                            bbox_to_anchor=(0.5, row * row_height / height), frameon=False,
-                                            ncol=len(labels), handlelength=1.6, columnspacing=1.4,
-                                            borderaxespad=0.2))
+        legends = [figure.legend([handles[label] for label in labels], labels, loc="lower center",
+                                 bbox_to_anchor=(0.5, row * row_height / height), frameon=False, ncol=len(labels),
+                                 handlelength=1.6, columnspacing=1.4, borderaxespad=0.2)
+                   for row, labels in enumerate(reversed(rows_of_labels))]
+        for legend in legends:
+            figure.add_artist(legend)
+        # A row wider than the panels (one panel and an EE agent's stage marks) widens the figure, or it is cut.
+        renderer = figure.canvas.get_renderer()
+        legend_width = max((legend.get_window_extent(renderer).width / figure.dpi for legend in legends), default=0)
+        if legend_width + 0.2 > figure.get_figwidth():
+            figure.set_size_inches(legend_width + 0.2, height)
         if title:
             figure.suptitle("\n".join(title_lines), fontsize=13)
         figure.tight_layout(rect=(0, legend_height / height, 1, 1))  # it makes room for the title itself

@@ -253,6 +253,27 @@ def test_a_figure_of_six_tasks_is_two_rows_of_three_in_the_given_order(tmp_path)
     assert (tmp_path / "fig.png").read_bytes()[:4] == b"\x89PNG"
 
 
+def test_a_one_panel_figure_widens_to_hold_its_legend(tmp_path):
+    records = tmp_path / "results"
+    for agent, nu in [("ee_interval", [1, 1, 0, 0, 0, 1, 1, 0, 0, 0]), ("ee_first_exp", [1, 1, 1, 0, 0, 0, 0, 0, 0, 0])]:
+        for seed in (1, 2):
+            write_record(records, "Hopper-v5", agent, seed, 200.0, nu=nu)
+    closed, real_close = [], plot.plt.close
+    plot.plt.close = lambda figure: closed.append(figure)  # keep the drawn figure to look at
+    try:
+        plot.write_plot(plot.load_runs([records]), ["ee_interval", "ee_first_exp"], tmp_path / "fig", 10, "", "ppo",
+                        tmp_path / "no_randoms.json", [], envs=["Hopper-v5"])
+    finally:
+        plot.plt.close = real_close
+    (figure,) = closed
+    renderer, inside = figure.canvas.get_renderer(), figure.bbox
+    legends = figure.legends
+    assert len(legends) == 2 and figure.get_figwidth() > 4.0  # the stage marks' row is wider than one panel
+    assert all(inside.x0 <= legend.get_window_extent(renderer).x0 and legend.get_window_extent(renderer).x1 <= inside.x1
+               for legend in legends)
+    real_close(figure)
+
+
 def test_plot_lists_the_ee_agents_stage_switches_below_the_per_task_table(tmp_path):
     records = tmp_path / "results"
     for seed in range(1, 6):
