@@ -276,7 +276,7 @@ def across_tasks(runs: dict, agents: list[str], reference: str, random_path: Pat
     normalised = [env for env in envs if (env, reference) in runs]
     if len(normalised) < 2:
         return [], [f"Across tasks: none; the aggregate needs two or more tasks with runs of {reference} to "
-                    f"normalise by, and it has {len(normalised)} (choose another agent with --reference)."]
+                    f"normalise by, and it has {len(normalised)}."]
     randoms = random_returns(random_path, normalised)
     reference_means = {env: float(np.mean([final for *_, final in runs[(env, reference)]])) for env in normalised}
     unscaled = [env for env in normalised if reference_means[env] <= randoms[env]]
