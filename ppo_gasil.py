@@ -47,10 +47,12 @@ Speed (the same maths, run elsewhere):
 """
 
 import difflib
+import fcntl
 import os
 import platform
 import random
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -954,6 +956,7 @@ def open_writers(run_dirs: list[str], flags: dict, seeds: list[int], global_step
     """One TensorBoard writer per seed, with the hyper-parameters (once) and the provenance (at every
     start: on resume the code may have moved on). On resume, purge_step drops what the interrupted
     process logged after its checkpoint."""
+    hold_run_dirs(run_dirs)
     writers = [SummaryWriter(run_dir, purge_step=global_step + 1 if resumed else None) for run_dir in run_dirs]
     if not resumed:
         for writer, seed in zip(writers, seeds):
@@ -1154,6 +1157,37 @@ def checkpoint_fit(resume_dir: str):
         sys.exit(f"error: {resume_dir}/checkpoint.pt does not fit this run ({type(error).__name__}); nothing was changed")
 
 
+# Each run directory this process writes, and the open lock file that makes it the run's one writer (kept open for
+# the process's life: closing any descriptor of a POSIX-locked file would release the lock).
+HELD_RUN_DIRS: dict[str, int] = {}
+
+
+def hold_run_dirs(run_dirs: list[str]) -> None:
+    """Make this process the one writer of each run directory, or stop with a one-line error naming the holder
+    before writing anything into any of them. Two writers of one run (two sweeps, or two --resume of one
+    directory) would mix their events, evaluations and checkpoints into one record.
+
+    The lock is POSIX's (fcntl.lockf) on run_dir/writer.lock: the kernel (or, on NFS, the lock manager) holds
+    it for all the nodes sharing the file system, and drops it when its process ends however it ends, so a
+    killed run's lock never blocks its resume. The file's text names the holder, for the error of the next."""
+    locks = {}
+    for run_dir in run_dirs:  # every lock first, so that a refusal leaves every lock file as it was
+        if os.path.realpath(run_dir) in HELD_RUN_DIRS:  # already this process's (one run resumed in-process)
+            continue
+        os.makedirs(run_dir, exist_ok=True)
+        lock = locks[os.path.realpath(run_dir)] = os.open(os.path.join(run_dir, "writer.lock"), os.O_RDWR | os.O_CREAT)
+        try:
+            fcntl.lockf(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            holder = os.pread(lock, 200, 0).decode(errors="replace").strip() or "a process that is starting"
+            sys.exit(f"error: {run_dir} is being written by {holder}: a run has one writer at a time; nothing was changed")
+    holder = f"pid {os.getpid()} on {socket.gethostname()} since {time.strftime('%Y-%m-%d %H:%M:%S UTC', time.gmtime())}"
+    for lock in locks.values():
+        os.ftruncate(lock, 0)
+        os.pwrite(lock, f"{holder}\n".encode(), 0)
+    HELD_RUN_DIRS.update(locks)
+
+
 def save_checkpoints(run_dirs: list[str], checkpoints: list[dict]) -> None:
     """Write each seed's run_dir/checkpoint.pt atomically: every seed's temp file first, then the renames.
     A kill while writing leaves every previous checkpoint whole; a kill between two renames leaves the
@@ -1189,6 +1223,8 @@ def load_checkpoints(run_dir: str, script: str) -> tuple[list[str], list[dict]]:
     (one seed's directory names all of them; they lie side by side), all from the same iteration."""
     first = load_checkpoint(os.path.join(run_dir, "checkpoint.pt"), script)
     run_dirs = [os.path.join(os.path.dirname(os.path.abspath(run_dir)), name) for name in first.get("run_names", [])]
+    # This process becomes their one writer before it reads them: no other can move them on (or, below, repair them).
+    hold_run_dirs([path for path in run_dirs if os.path.isdir(path)])
     checkpoints = [load_checkpoint(os.path.join(path, "checkpoint.pt"), script) for path in run_dirs]
     newest = max((checkpoint["iteration"] for checkpoint in checkpoints), default=None)
     for index, path in enumerate(run_dirs):  # a kill between the renames of one save: complete them

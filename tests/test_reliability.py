@@ -249,3 +249,26 @@ def test_sigterm_to_a_slurm_task_checkpoints_and_its_requeue_resumes(tmp_path):
     requeued = subprocess.run(["bash", str(job)], capture_output=True, text=True, timeout=300, env=task_env)
     assert requeued.returncode == 0 and "resume ppo__Hopper-v5__1" in requeued.stdout, requeued.stdout
     finished_sweep_run(out)
+
+
+def test_a_live_run_has_one_writer_and_a_killed_writer_blocks_no_resume(tmp_path):
+    total = 6144
+    flags = [*SHORT, "--num-seeds", "2", "--total-timesteps", str(total), "--eval-episodes", "2", "--runs-dir", str(tmp_path)]
+    writer = subprocess.Popen([sys.executable, str(REPO / "ppo.py"), *flags], cwd=tmp_path,
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    wait_for_checkpoint(tmp_path, 1024)
+    writer.send_signal(signal.SIGSTOP)  # alive, and holding its run, for as long as the second process takes
+    seed_dirs = sorted(tmp_path.glob("Hopper-v5__ppo__*"))
+    files = {path.name for run_dir in seed_dirs for path in run_dir.iterdir()}
+    second = run_cli("ppo", ["--resume", str(seed_dirs[1])], tmp_path)  # any seed's directory resumes them all
+    assert second.returncode == 1 and len(second.stderr.splitlines()) == 1, second.stderr
+    assert (f"error: {seed_dirs[0]} is being written by pid {writer.pid} on " in second.stderr
+            and "a run has one writer at a time; nothing was changed" in second.stderr)
+    assert {path.name for run_dir in seed_dirs for path in run_dir.iterdir()} == files  # no event file of its own
+    writer.send_signal(signal.SIGKILL)  # its lock dies with it, the lock file stays
+    writer.wait()
+    resumed = run_cli("ppo", ["--resume", str(seed_dirs[0])], tmp_path)
+    assert resumed.returncode == 0 and "resuming" in resumed.stdout, resumed.stderr
+    for run_dir in seed_dirs:  # one lineage: the killed writer's events, then the resume's
+        assert load(run_dir)["global_step"] == total and len(list(run_dir.glob("events.out.tfevents.*"))) == 2
+        assert len(records.record(run_dir, 512)["resumes"]) == 1
