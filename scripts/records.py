@@ -25,6 +25,8 @@ A run directory (named `{env}__{agent}__{seed}__{time}` by the agent scripts; th
   that ran through). Its episodes after a resume are not those an uninterrupted run would have had (the
   environments start afresh), so a results table says which runs these are.
 An existing record is kept (a campaign goes on where its committed records end) unless --overwrite.
+A run directory two processes wrote at once (overlapping event files), or with an evaluation logged twice, gets no
+record: it is refused with an error naming it, and the command exits 1 (check_one_writer).
 
 The first stage of the results pipeline (drawn in scripts/report.py), and the home of what its later stages share:
 RUN_NAME (a run directory's name), record_path and record_paths (a store's layout), and the final-return rule
@@ -41,6 +43,7 @@ from pathlib import Path
 
 import numpy as np
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+from tensorboard.backend.event_processing.event_file_loader import EventFileLoader
 
 RUN_NAME = re.compile(r"^(?P<env>.+?)__(?P<agent>.+)__(?P<seed>\d+)__\d+(?:_\d+)?$")
 FINAL_SHARE = 0.1  # a run's final return: the mean return of the episodes that end in its last 10% of steps
@@ -89,8 +92,38 @@ def final_start(end: int) -> int:
     return end - final_steps(end)
 
 
+class TwoWriters(ValueError):
+    """A run directory written by two processes at once, or evaluated twice: not one run's numbers."""
+
+
+def check_one_writer(run_dir: Path, eval_episodes: int | None) -> None:
+    """Raise TwoWriters unless the run directory is one uninterrupted lineage: each process that wrote it (a start,
+    then each resume) writes an event file of its own, so the files' spans of wall time must follow one another
+    without overlap, and the evaluation after training must be one writer's, with the episodes its flags ask for.
+    The agent scripts lock a run directory to one writer (hold_run_dirs); this catches a directory that two
+    writers shared all the same (made before the lock, or by hand)."""
+    spans, evaluations = [], {}
+    for path in sorted(run_dir.glob("events.out.tfevents.*")):
+        walls, evaluated = [], 0
+        for event in EventFileLoader(str(path)).Load():
+            walls.append(event.wall_time)
+            evaluated += sum(value.tag == "eval/episodic_return" for value in event.summary.value)
+        if walls:
+            spans.append((min(walls), max(walls), path.name))
+        if evaluated:
+            evaluations[path.name] = evaluated
+    spans.sort()
+    for (_, end, earlier), (start, _, later) in zip(spans, spans[1:]):
+        if start < end:
+            raise TwoWriters(f"{run_dir}: two writers at once ({earlier} and {later} overlap in time)")
+    if len(evaluations) > 1 or eval_episodes is not None and sum(evaluations.values()) not in (0, eval_episodes):
+        raise TwoWriters(f"{run_dir}: its evaluation is {sum(evaluations.values())} episodes from {len(evaluations)} "
+                         f"writers, where its flags ask for {eval_episodes} from one")
+
+
 def record(run_dir: Path, bin_size: int) -> dict | None:
-    """The record of a finished run directory, or None if it is not a finished run."""
+    """The record of a finished run directory, or None if it is not a finished run; TwoWriters if two processes
+    wrote it (check_one_writer)."""
     match = RUN_NAME.match(run_dir.name)
     if not match:
         return None
@@ -106,6 +139,7 @@ def record(run_dir: Path, bin_size: int) -> dict | None:
     sps = events.Scalars("charts/SPS")
     if sps[-1].step != last_step:
         return None  # unfinished
+    check_one_writer(run_dir, flags.get("eval_episodes"))
     curves, final, episodes = {}, None, 0
     for name, tag in CURVES.items():
         if tag in scalars:
@@ -153,13 +187,18 @@ def main() -> None:
     if args.bin < 1:
         parser.error(f"--bin must be a positive number of steps, got {args.bin}")
     run_dirs = sorted({path.parent for folder in args.folders for path in folder.rglob("events.out.tfevents.*")})
-    made = kept = skipped = 0
+    made = kept = skipped = refused = 0
     for run_dir in run_dirs:
         match = RUN_NAME.match(run_dir.name)
         if match and record_path(args.out, match["env"], match["agent"], int(match["seed"])).exists() and not args.overwrite:
             kept += 1
             continue
-        result = record(run_dir, args.bin)
+        try:
+            result = record(run_dir, args.bin)
+        except TwoWriters as error:
+            refused += 1
+            print(f"error: {error}: no record made", file=sys.stderr)
+            continue
         if result is None:
             skipped += 1
             print(f"not finished (no record): {run_dir}")
@@ -168,8 +207,8 @@ def main() -> None:
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(json.dumps(result, indent=1) + "\n")
         made += 1
-    print(f"records: {made} made, {kept} kept, {skipped} runs not finished, in {args.out}")
-    sys.exit(0)
+    print(f"records: {made} made, {kept} kept, {skipped} runs not finished, {refused} refused, in {args.out}")
+    sys.exit(1 if refused else 0)
 
 
 if __name__ == "__main__":

@@ -3,8 +3,10 @@
 import json
 import subprocess
 import sys
+import time
 
 import numpy as np
+from torch.utils.tensorboard import SummaryWriter
 
 from conftest import REPO, write_run
 
@@ -47,3 +49,50 @@ def test_a_record_holds_the_evaluation_after_training_where_the_run_has_one(tmp_
     assert (evaluated["eval_return"], evaluated["eval_episodes"]) == (30.0, 3)
     assert evaluated["final_return"] == older["final_return"] == 1.0  # the evaluation is not a training episode
     assert not {"eval_return", "eval_episodes"} & older.keys()
+
+
+def test_a_run_directory_two_writers_shared_gets_no_record(tmp_path):
+    runs, records = tmp_path / "runs", tmp_path / "results"
+    flags = {"total_timesteps": 4000, "num_envs": 1, "num_steps": 1000, "eval_episodes": 2}
+    table = "|param|value|\n|-|-|\n" + "\n".join(f"|{key}|{value}|" for key, value in flags.items())
+
+    def writers(seed, overlapping):
+        """Two processes' writers of one run: each logs its half of the steps, at once or one after the other."""
+        run_dir = runs / f"Hopper-v5__ppo__{seed}__1700000000"
+        first = SummaryWriter(str(run_dir))
+        first.add_text("hyperparameters", table)
+        for step in (1000, 2000):
+            first.add_scalar("charts/episodic_return", 1.0, step)
+            first.add_scalar("charts/SPS", 1000, step)
+        if not overlapping:
+            first.close()
+        time.sleep(0.05)  # the second's events come later in wall time, as a resume's do
+        second = SummaryWriter(str(run_dir), purge_step=2001)
+        for step in (3000, 4000):
+            second.add_scalar("charts/episodic_return", 1.0, step)
+            second.add_scalar("charts/SPS", 1000, step)
+        if overlapping:
+            first.add_scalar("charts/episodic_return", 1.0, 3000)  # the first writer goes on too
+        return first, second
+
+    for writer in (*writers(1, overlapping=False), *writers(2, overlapping=True)):
+        writer.close()
+    twice = runs / "Hopper-v5__ppo__3__1700000000"  # one writer, then another that evaluated it again
+    for _ in range(2):
+        writer = SummaryWriter(str(twice))
+        writer.add_text("hyperparameters", table)
+        writer.add_scalar("charts/episodic_return", 1.0, 4000)
+        writer.add_scalar("charts/SPS", 1000, 4000)
+        for episode in range(2):
+            writer.add_scalar("eval/episodic_return", 5.0, episode)
+        writer.close()
+        time.sleep(0.05)
+    made = subprocess.run([sys.executable, str(REPO / "scripts" / "records.py"), str(runs), "--out", str(records)],
+                          capture_output=True, text=True, timeout=120)
+    assert made.returncode == 1 and "1 made, 0 kept, 0 runs not finished, 2 refused" in made.stdout, made.stdout
+    errors = [line for line in made.stderr.splitlines() if line.startswith("error: ")]  # TensorBoard warns too
+    assert len(errors) == 2 and all(line.endswith(": no record made") for line in errors), made.stderr
+    assert "Hopper-v5__ppo__2__1700000000: two writers at once (events.out.tfevents." in errors[0]
+    assert ("Hopper-v5__ppo__3__1700000000: its evaluation is 4 episodes from 2 writers, where its flags ask for 2 "
+            "from one") in errors[1]
+    assert sorted(path.name for path in (records / "Hopper-v5" / "ppo").iterdir()) == ["seed1.json"]  # the lineage
