@@ -8,6 +8,7 @@
 #   scripts/sweep.sh ... --slurm --slurm-opts "--partition cpu --mem=4G" --workers 20   # at most 20 at once
 #   scripts/sweep.sh ... --seeds "1 2 3 4 5" --seeds-per-process 5   # one process per (agent, env)
 #   scripts/sweep.sh --plan scripts/campaign.plan --seeds "1 2 3 4 5" ...  # (env, agents) lines, in order
+#   scripts/sweep.sh --out sweeps/main --summary   # each run's state, the failed ones with their errors
 #
 # --plan FILE takes the place of --agents and --envs: each line `ENV AGENT [AGENT ...]` (blank lines and
 # `#` comments aside) adds those runs, in the file's order, so that a campaign of several grids runs as
@@ -32,7 +33,11 @@
 # at most 300 s; SLURM may send it up to 60 s earlier still): the run answers with a checkpoint, and the
 # task requeues itself (`scontrol requeue`), to resume from it. A task exits 0 when its run is done, 1
 # when it failed, 75 when it was stopped with its checkpoint kept. --workers N becomes the array's %N
-# throttle; the time limit is 24:00:00 unless --slurm-opts gives --time. More in docs/slurm.md.
+# throttle; without --time in --slurm-opts, each task has its partition's own limit. After the array's last
+# task a short job writes its summary (OUT/logs/summary-JOB.txt); `--summary [--commands FILE]` prints it by hand.
+# One writer per run: a seed is run by the one sweep or task that holds its lock (OUT/logs/agent__env__SEED.lock);
+# another sweep, local or submitted, over the same OUT leaves it, and a queued array task's seeds, to them, and
+# says which. More in docs/slurm.md.
 set -uo pipefail
 
 # Agent name -> script and flags: the paper's five agents (Fig. 3), the exploration ablations (Fig. 4),
@@ -58,12 +63,11 @@ declare -A AGENT=(
 )
 
 REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-SLURM_TIME_DEFAULT="24:00:00"  # a task's limit unless --slurm-opts gives --time
 PYTHON="${PYTHON:-python}"
 STOPPED=75  # a task's exit status when its run was stopped with its checkpoint kept (sysexits' EX_TEMPFAIL)
 die() { echo "sweep.sh: error: $*" >&2; exit 2; }
 
-agents="" envs="" plan="" seeds="" workers=1 workers_given=0 per_process=1 out="" results="" task_commands="" dry_run=0 slurm=0 submit=0 slurm_opts="" task=""
+agents="" envs="" plan="" seeds="" workers=1 workers_given=0 per_process=1 out="" results="" task_commands="" dry_run=0 slurm=0 submit=0 slurm_opts="" task="" summary=0 array_job=""
 extra=()
 while (($#)); do
     case "$1" in
@@ -80,6 +84,8 @@ while (($#)); do
         --submit) submit=1; shift ;;
         --slurm-opts) slurm_opts="${2-}"; shift 2 ;;
         --task) task="${2-}"; shift 2 ;;
+        --summary) summary=1; shift ;;
+        --job) array_job="${2-}"; shift 2 ;;
         --commands) task_commands="${2-}"; shift 2 ;;
         --) shift; extra=("$@"); break ;;
         *) die "unknown option '$1' (see the header of scripts/sweep.sh)" ;;
@@ -104,6 +110,45 @@ seed_done() {  # marker path (OUT/logs/agent__env__SEED.done)
     [[ -e "$1" ]] || [[ -n "$results" && -e "$results/$env/$agent/seed$seed.json" ]]
 }
 
+# One writer per seed: a sweep (or array task) holds OUT/logs/agent__env__SEED.lock with flock(1) while it runs
+# that seed (its run inherits the descriptor, so a run that outlives its sweep keeps it). The kernel drops it when
+# its last holder ends, however it ends, so a dead sweep's lock never blocks a resume; over NFS, Linux emulates
+# flock with the server's POSIX locks, so it holds across nodes. The file's text names the holder (written through
+# the locked descriptor: on NFS a second descriptor's close would drop the lock).
+command -v flock > /dev/null || die "flock (util-linux) is needed to give each run one writer: install it"
+seed_lock() { echo "${1%.done}.lock"; }  # marker path -> lock path
+holder_of() { local text; text="$(sed 's/ *$//' "$1" 2> /dev/null)"; echo "${text:-a sweep that is starting}"; }
+
+# Whether another live sweep or array task holds a seed (its marker path); "holder" says who. A probe takes the
+# lock for an instant, so a run starting at that instant waits a second for it (hold_seeds).
+seed_held() {
+    local lock fd
+    lock="$(seed_lock "$1")"
+    [[ -e "$lock" ]] || return 1
+    exec {fd}<> "$lock"
+    if flock -n "$fd"; then exec {fd}>&-; return 1; fi
+    holder="$(holder_of "$lock")"; exec {fd}>&-
+}
+
+# Take the locks of every seed of a run KEY, or none: on failure, "holder" names the first seed's holder.
+hold_seeds() {
+    local marker lock fd fds=()
+    mkdir -p "$out/logs"
+    for marker in $(seed_markers "$1"); do
+        lock="$(seed_lock "$marker")"
+        exec {fd}<> "$lock"
+        if ! flock -w 1 "$fd"; then
+            holder="${marker##*/}" holder="${holder%.done} by $(holder_of "$lock")"
+            exec {fd}>&-
+            for fd in "${fds[@]}"; do exec {fd}>&-; done
+            return 1
+        fi
+        fds+=("$fd")
+    done
+    for fd in "${fds[@]}"; do printf '%-200s\n' "$me since $(date -u '+%F %T') UTC" >&"$fd"; done
+}
+me="sweep.sh pid $$ on $(hostname -s)"  # who holds a lock, as the next sweep's message names it
+
 # One run: skip it if all its seeds are done; continue it with --resume if it left a checkpoint (a
 # kill, the end of a session, a SLURM time limit or preemption), else set aside its partial events and
 # start it. SIGTERM or SIGUSR1 to the sweep goes on to the run, which then writes its checkpoint and
@@ -112,6 +157,12 @@ seed_done() {  # marker path (OUT/logs/agent__env__SEED.done)
 run_one() {
     local key="$1" cmd="$2" marker pending=0 checkpoint child status
     stop_signal=""
+    for marker in $(seed_markers "$key"); do seed_done "$marker" || pending=1; done
+    if ((!pending)); then echo "skip  $key (done)"; return 0; fi
+    if ! hold_seeds "$key"; then  # another live sweep or array task runs it: its writer, not this one
+        echo "$holder" > "$out/logs/$key.held"; echo "held  $key ($holder): another sweep runs it"; return 0
+    fi
+    pending=0  # again, under the locks: the sweep that held them may have finished it
     for marker in $(seed_markers "$key"); do seed_done "$marker" || pending=1; done
     if ((!pending)); then echo "skip  $key (done)"; return 0; fi
     mkdir -p "$out/logs" "$out/incomplete"
@@ -123,7 +174,7 @@ run_one() {
         if [[ -d "$out/runs/$key" ]]; then mv "$out/runs/$key" "$out/incomplete/$key.$(date +%s)"; fi
         echo "start $key"
     fi
-    rm -f "$out/logs/$key.failed" "$out/logs/$key.stopped"
+    rm -f "$out/logs/$key.failed" "$out/logs/$key.stopped" "$out/logs/$key.held"
     echo "=== $(date -u '+%F %T') $cmd" >> "$out/logs/$key.log"
     trap 'stop_signal=TERM; kill -TERM "$child" 2> /dev/null' TERM
     trap 'stop_signal=USR1; kill -TERM "$child" 2> /dev/null' USR1
@@ -146,12 +197,58 @@ run_one() {
     fi
 }
 
+# The account of a sweep's runs, from its commands file: what each run's markers and locks say now. A local sweep
+# ends with it; an array's summary job (after its last task) writes it to OUT/logs/summary-JOB.txt; `--summary`
+# prints it at any time. A failed run is shown with the error its log ends with (and, for an array, the last
+# line SLURM wrote of its task), within a screen. Returns 0 when nothing is left to do.
+summarize() {  # commands file, array job id (or "")
+    local key index=0 marker state failed=() stopped=() unstarted=() held=() finished=0 reason
+    while IFS=$'\t' read -r key _; do
+        index=$((index + 1)) state=done
+        if [[ -e "$out/logs/$key.failed" ]]; then state=failed
+        elif [[ -e "$out/logs/$key.stopped" ]]; then state=stopped
+        else
+            for marker in $(seed_markers "$key"); do
+                seed_done "$marker" && continue
+                if [[ -e "$out/logs/$key.held" ]] && seed_held "$marker"; then state=held; else state=unstarted; break; fi
+            done
+        fi
+        case $state in
+            done) finished=$((finished + 1)) ;;
+            failed) failed+=("$key")
+                ((${#failed[@]} <= 20)) || continue
+                reason="$(grep -E '^(error|[A-Za-z.]*(Error|Exception))\b' "$out/logs/$key.log" 2> /dev/null | tail -n 1)"
+                echo "failed: $key: ${reason:-$(tail -n 1 "$out/logs/$key.log" 2> /dev/null)} (see $out/logs/$key.log)"
+                reason="$([[ -z "$2" ]] || grep -h slurmstepd "$out/logs/slurm-$2_$index.out" 2> /dev/null | tail -n 1)"
+                [[ -z "$reason" ]] || echo "    $reason" ;;
+            stopped) stopped+=("$key") ;;
+            held) held+=("$key") ;;
+            unstarted) unstarted+=("$key") ;;
+        esac
+    done < "$1"
+    ((${#failed[@]} <= 20)) || echo "... and $((${#failed[@]} - 20)) more failed: ls $out/logs/*.failed"
+    ((${#stopped[@]})) && echo "stopped (they resume): ${stopped[*]}"
+    ((${#held[@]})) && echo "held by another sweep, which runs them: ${held[*]}"
+    echo "sweep: $index runs, $finished done, ${#failed[@]} failed$( ((${#stopped[@]} + ${#unstarted[@]})) &&
+        printf ', %s stopped (they resume), %s not started' "${#stopped[@]}" "${#unstarted[@]}")$( ((${#held[@]})) &&
+        printf ', %s held by another sweep' "${#held[@]}")"
+    ((${#failed[@]} + ${#stopped[@]} + ${#unstarted[@]} == 0))
+}
+
+if ((summary)); then
+    [[ -n "$task_commands" ]] || task_commands="$out/commands.tsv"  # the latest call's runs
+    [[ -f "$task_commands" ]] || die "--summary: no $task_commands: give the sweep's --commands FILE"
+    summarize "$task_commands" "$array_job"
+    exit $?
+fi
+
 if [[ -n "$task" ]]; then  # one task of a SLURM array (or run by hand): line $task of its commands file
     [[ -z "$task_commands" ]] || commands="$task_commands"
     [[ -f "$commands" ]] || die "no $commands: run the sweep with --slurm first"
     line="$(sed -n "${task}p" "$commands")"
     [[ -n "$line" ]] || die "--task $task: $commands has $(wc -l < "$commands") lines"
     array_task="${SLURM_ARRAY_JOB_ID:+${SLURM_ARRAY_JOB_ID}_${SLURM_ARRAY_TASK_ID}}"  # as squeue names it
+    me="sweep.sh ${array_task:+task $array_task, }pid $$ on $(hostname -s)"
     echo "=== $(date -u '+%F %T') task $task${array_task:+ ($array_task, restart ${SLURM_RESTART_COUNT:-0})} on" \
         "$(hostname -s), code $(git -C "$REPO" describe --always --dirty 2> /dev/null || echo unknown)"
     run_one "${line%%$'\t'*}" "${line#*$'\t'}"; status=$?
@@ -192,7 +289,27 @@ for pair in "${pairs[@]}"; do
 done
 for seed in $seeds; do [[ "$seed" =~ ^[0-9]+$ ]] || die "seeds must be integers, got '$seed'"; done
 
-# One line per run: the seeds not done yet, consecutive ones packed up to $per_process a process.
+
+# Seeds that an array task of this --out holds in SLURM's queue (pending, running, requeued): a submission leaves
+# them to it, as it leaves a locked seed to its sweep. Each of the out's job files names its commands file
+# (sweep.STAMP.sbatch -> commands.STAMP.tsv), and a task's line in it its seeds. Empty where squeue is missing.
+declare -A queued=()
+if ((slurm)) && command -v squeue > /dev/null; then
+    while IFS='|' read -r array_task state job_file; do
+        [[ "$job_file" == "$out"/sweep.*.sbatch ]] || continue
+        stamp="${job_file#"$out"/sweep.}" stamp="${stamp%.sbatch}"
+        line="$(sed -n "${array_task##*_}p" "$out/commands.$stamp.tsv" 2> /dev/null)"
+        [[ -n "$line" ]] || continue
+        for marker in $(seed_markers "${line%%$'\t'*}"); do queued[$marker]="array task $array_task, ${state,,}"; done
+    done < <(squeue -h -r -o '%i|%T|%o' 2> /dev/null)
+fi
+
+# One line per run: the seeds not done yet, consecutive ones packed up to $per_process a process. A seed that
+# another live sweep holds, or that a queued array task will run, is left to it. Each call writes its own list
+# (commands.STAMP.tsv: a local sweep reads it to its end, an array's tasks as long as they run) and copies it to
+# commands.tsv, the latest call's, for `--task` and `--summary` by hand.
+stamp="$(date +%Y%m%d-%H%M%S)-$$"
+commands="$out/commands.$stamp.tsv"
 add_run() {  # agent env first count
     local key="$1__$2__$3" num_seeds=""
     ((${4} > 1)) && key="$1__$2__$3-$(($3 + $4 - 1))" num_seeds=" --num-seeds $4"
@@ -200,10 +317,16 @@ add_run() {  # agent env first count
         "$num_seeds" "$1" "$out/runs/$key" "$( ((${#extra[@]})) && printf ' %q' "${extra[@]}")" >> "$commands"
 }
 : > "$commands"
+left=()  # the seeds left to another sweep or array
 for pair in "${pairs[@]}"; do
     env="${pair%% *}" agent="${pair#* }" first="" count=0
     for seed in $(printf '%s\n' $seeds | sort -n -u); do
-        if seed_done "$out/logs/${agent}__${env}__$seed.done"; then echo "skip  ${agent}__${env}__$seed (done)"; continue; fi
+        marker="$out/logs/${agent}__${env}__$seed.done"
+        if seed_done "$marker"; then echo "skip  ${agent}__${env}__$seed (done)"; continue; fi
+        holder="${queued[$marker]-}"
+        if [[ -n "$holder" ]] || seed_held "$marker"; then
+            echo "held  ${agent}__${env}__$seed (by $holder): left to it"; left+=("${agent}__${env}__$seed"); continue
+        fi
         if [[ -n "$first" ]] && ((seed == first + count && count < per_process)); then
             count=$((count + 1))
         else
@@ -214,8 +337,11 @@ for pair in "${pairs[@]}"; do
     [[ -n "$first" ]] && add_run "$agent" "$env" "$first" "$count"
 done
 total=$(wc -l < "$commands")
+cp "$commands" "$out/commands.tsv.$$" && mv -f "$out/commands.tsv.$$" "$out/commands.tsv"
+left_note=""
+((${#left[@]} == 0)) || left_note="; ${#left[@]} seeds left to another sweep or array that holds them: ${left[*]}"
 
-if ((dry_run)); then cut -f2 "$commands"; exit 0; fi
+if ((dry_run)); then cut -f2 "$commands"; rm -f "$commands"; exit 0; fi
 
 # Seconds in a SLURM time limit (M, M:S, H:M:S, D-H, D-H:M or D-H:M:S); fails if it is none of these.
 limit_seconds() {
@@ -228,28 +354,51 @@ limit_seconds() {
     echo $(( ((10#$days * 24 + 10#$hours) * 60 + 10#$minutes) * 60 + 10#$seconds ))
 }
 
+# The time limit a task gets from its partition when the job asks for none: the partition's DefaultTime, or its
+# MaxTime where it has none. The partition is --slurm-opts' (the first of a list), else the cluster's default.
+# Prints nothing where SLURM cannot say (no scontrol, or no cluster here).
+partition_limit() {  # partition name, or "" for the default one
+    local shown default max
+    shown="$(scontrol show partition ${1:+"$1"} 2> /dev/null)" || return 0
+    [[ -n "$1" ]] || shown="$(awk -v RS= '/Default=YES/' <<< "$shown")"
+    default="$(grep -o -m1 'DefaultTime=[^ ]*' <<< "$shown")" max="$(grep -o -m1 'MaxTime=[^ ]*' <<< "$shown")"
+    default="${default#*=}" max="${max#*=}"
+    [[ -n "$default" && "$default" != NONE ]] && echo "$default" || echo "$max"
+}
+
 if ((slurm)); then
     if ((total == 0)); then
         echo "sweep: nothing to run: every seed is done" \
-            "(a marker in $out/logs${results:+ or a record in $results}); no job written"
+            "(a marker in $out/logs${results:+ or a record in $results})$left_note; no job written"
+        rm -f "$commands"
         exit 0
     fi
     # --slurm-opts: each option with its value ("--partition cpu" or "--time=01:00:00") on one #SBATCH line.
-    sbatch_lines=() time_limit=""
+    sbatch_lines=() time_limit="" partition=""
     for word in $slurm_opts; do
         if [[ "$word" == -* || ${#sbatch_lines[@]} -eq 0 ]]; then sbatch_lines+=("$word"); else sbatch_lines[-1]+=" $word"; fi
     done
-    time_option='^(--time[= ]|-t ?)(.+)$'
-    for line in "${sbatch_lines[@]}"; do [[ "$line" =~ $time_option ]] && time_limit="${BASH_REMATCH[2]}"; done
-    [[ -n "$time_limit" ]] || { time_limit="$SLURM_TIME_DEFAULT"; sbatch_lines+=("--time=$time_limit"); }
+    time_option='^(--time[= ]|-t ?)(.+)$' partition_option='^(--partition[= ]|-p ?)([^,]+)'
+    for line in "${sbatch_lines[@]}"; do
+        [[ "$line" =~ $time_option ]] && time_limit="${BASH_REMATCH[2]}"
+        [[ "$line" =~ $partition_option ]] && partition="${BASH_REMATCH[2]}"
+    done
+    # Without --time the job asks for none, and each task gets its partition's own limit: a limit forced above
+    # the partition's MaxTime would leave the array pending for ever (Reason=PartitionTimeLimit).
+    limit_from="--time"
+    [[ -n "$time_limit" ]] || { time_limit="$(partition_limit "$partition")" limit_from="partition ${partition:-(default)}"; }
     # SIGUSR1 comes a tenth of the limit before it, at most 300 s, at least 10 s: enough for the run's last
     # iteration and checkpoint and the requeue, and a task past its limit still gets KillWait (30 s by
     # default) after SIGTERM. SLURM checks its timers every 30 s and may send it up to 60 s earlier.
-    if [[ "${time_limit^^}" =~ ^(UNLIMITED|INFINITE)$ ]]; then lead=300  # no limit: the signal never comes
+    if [[ -z "$time_limit" ]]; then
+        lead=300 limit_note="no --time, and SLURM cannot tell the partition's limit here: SIGUSR1 300 s before it"
+    elif [[ "${time_limit^^}" =~ ^(UNLIMITED|INFINITE)$ ]]; then
+        lead=300 limit_note="$limit_from: no time limit"  # the signal never comes
     else
         limit="$(limit_seconds "$time_limit")" ||
             die "--slurm-opts: '$time_limit' is not a SLURM time limit (M, M:S, H:M:S, D-H, D-H:M or D-H:M:S)"
         lead=$((limit / 10 < 10 ? 10 : limit / 10 > 300 ? 300 : limit / 10))
+        limit_note="$limit_from: time limit $time_limit, SIGUSR1 $lead s before it"
     fi
 
     # The job names the python by its absolute path, checked here: a compute node's own `python`, or a
@@ -264,8 +413,7 @@ if ((slurm)); then
     # tree while the array waits in the queue, cannot change what its tasks run. The code is a clone of
     # this commit with the tree's uncommitted changes to tracked files, so the runs' records name the
     # commit (and, if so, that it had changes) as a local run's would; untracked files stay out.
-    stamp="$(date +%Y%m%d-%H%M%S)-$$"
-    frozen="$out/commands.$stamp.tsv" job="$out/sweep.$stamp.sbatch" code="$out/code.$stamp"
+    job="$out/sweep.$stamp.sbatch" code="$out/code.$stamp" summary_job="$out/summary.$stamp.sbatch"
     commit="$(git -C "$REPO" rev-parse --verify --quiet HEAD)" ||
         die "--slurm: $REPO is not a git checkout, and the tasks run a copy of its commit"
     git clone --quiet --shared --no-checkout "$REPO" "$code" && git -C "$code" checkout --quiet --detach "$commit" ||
@@ -276,7 +424,8 @@ if ((slurm)); then
         echo "note: the tasks run the uncommitted changes to" \
             "$(git -C "$REPO" diff --name-only HEAD | paste -sd ' ') too (their records say dirty)"
     fi
-    cp "$commands" "$frozen"
+    sweep_call="PYTHON=$(printf %q "$python") exec bash $(printf %q "$code/scripts/sweep.sh") --out $(printf %q "$out")$(
+        [[ -n "$results" ]] && printf ' --results %q' "$results") --commands $(printf %q "$commands")"
     cat > "$job" <<EOF
 #!/usr/bin/env bash
 #SBATCH --job-name=ee-rl-sweep
@@ -286,24 +435,41 @@ if ((slurm)); then
 #SBATCH --open-mode=append
 #SBATCH --signal=B:USR1@$lead
 #SBATCH --requeue
-$(printf '#SBATCH %s\n' "${sbatch_lines[@]}")
+$( ((${#sbatch_lines[@]})) && printf '#SBATCH %s\n' "${sbatch_lines[@]}")
 # Each task runs the code submitted (commit $commit, copied to code.$stamp) with the python checked then.
-# SIGUSR1 $lead s before the time limit: the run writes its checkpoint and the task requeues itself.
-PYTHON=$(printf %q "$python") exec bash $(printf %q "$code/scripts/sweep.sh") --out $(printf %q "$out")$( [[ -n "$results" ]] && printf ' --results %q' "$results") --commands $(printf %q "$frozen") --task "\$SLURM_ARRAY_TASK_ID"
+# SIGUSR1 $lead s before the time limit ($limit_note): the run writes its checkpoint and the task requeues itself.
+$sweep_call --task "\$SLURM_ARRAY_TASK_ID"
+EOF
+    # After the array's last task, however each ended, one short job writes the sweep's summary.
+    summary_lines=()
+    for line in "${sbatch_lines[@]}"; do [[ "$line" =~ $time_option ]] || summary_lines+=("$line"); done
+    cat > "$summary_job" <<EOF
+#!/usr/bin/env bash
+#SBATCH --job-name=ee-rl-sweep-summary
+#SBATCH --cpus-per-task=1
+#SBATCH --time=00:01:00
+$( ((${#summary_lines[@]})) && printf '#SBATCH %s\n' "${summary_lines[@]}")
+# Submitted with --dependency=afterany:ARRAY --output=$out/logs/summary-ARRAY.txt: the account of the array's runs.
+$sweep_call --summary --job "\$1"
 EOF
     mkdir -p "$out/logs"
-    echo "wrote $job: $total tasks, commit ${commit:0:7}, python $python"
+    echo "wrote $job: $total tasks, commit ${commit:0:7}, python $python ($limit_note)$left_note"
     if ((submit)); then
         command -v sbatch > /dev/null || die "--submit: no sbatch here; submit $job from a SLURM login node"
-        sbatch "$job"
+        submitted="$(sbatch "$job")" || exit $?
+        echo "$submitted"
+        array_job="${submitted##* }"
+        sbatch --dependency="afterany:$array_job" --output="$out/logs/summary-$array_job.txt" "$summary_job" \
+            "$array_job" > /dev/null && echo "its summary, once its last task ends: $out/logs/summary-$array_job.txt" ||
+            echo "note: the summary job was not submitted: run 'sweep.sh --out $out --commands $commands --summary'"
     fi
-    exit $?
+    exit 0
 fi
 
 # Local back end: at most $workers runs at a time, each on one torch thread. SIGTERM or SIGUSR1 goes on
 # to the running runs (each writes its checkpoint) and starts no more.
-failed=0 stopped=0 unstarted=0 stopping=0
-while IFS=$'\t' read -r key _; do rm -f "$out/logs/$key.failed" "$out/logs/$key.stopped"; done < "$commands"  # an earlier sweep's
+stopping=0
+while IFS=$'\t' read -r key _; do rm -f "$out/logs/$key".{failed,stopped,held}; done < "$commands"  # an earlier sweep's
 trap 'stopping=1; kill -TERM $(jobs -rp) 2> /dev/null' TERM USR1
 while IFS=$'\t' read -r key cmd; do
     while ((!stopping)) && (($(jobs -rp | wc -l) >= workers)); do wait -n; done
@@ -311,13 +477,7 @@ while IFS=$'\t' read -r key cmd; do
     run_one "$key" "$cmd" &
 done < "$commands"
 while [[ -n "$(jobs -rp)" ]]; do wait; done
-while IFS=$'\t' read -r key _; do
-    if [[ -e "$out/logs/$key.failed" ]]; then echo "failed: $key"; failed=$((failed + 1))
-    elif [[ -e "$out/logs/$key.stopped" ]]; then echo "stopped: $key"; stopped=$((stopped + 1))
-    else
-        for marker in $(seed_markers "$key"); do seed_done "$marker" || { unstarted=$((unstarted + 1)); break; }; done
-    fi
-done < "$commands"
-echo "sweep: $total runs, $((total - failed - stopped - unstarted)) done, $failed failed$( ((stopped + unstarted)) &&
-    printf ', %s stopped (they resume), %s not started' "$stopped" "$unstarted")"
-((failed + stopped + unstarted == 0))
+summarize "$commands" ""; status=$?
+[[ -z "$left_note" ]] || echo "${left_note#; }"
+rm -f "$commands"
+exit $status

@@ -72,6 +72,7 @@ AccountingStorageType=accounting_storage/none
 JobCompType=jobcomp/none
 NodeName=eerl NodeAddr=127.0.0.1 CPUs={os.cpu_count()} State=UNKNOWN
 PartitionName=debug Nodes=ALL Default=YES MaxTime=INFINITE State=UP
+PartitionName=short Nodes=ALL MaxTime=2 State=UP
 """
 
 
@@ -139,14 +140,19 @@ def cluster(tmp_path_factory):
                 daemon.wait()
 
 
-def submit(cluster, out: Path, steps: int, *args: str) -> str:
-    """A ppo sweep on Hopper-v5 of `steps` steps a run, through sweep.sh --slurm --submit with the test's python (the
-    sweep makes it absolute); the array's job id."""
-    made = subprocess.run(["bash", SWEEP, "--agents", "ppo", "--envs", "Hopper-v5", "--out", str(out), *args,
-                           "--slurm", "--submit", "--", *SHORT, "--total-timesteps", str(steps)], capture_output=True,
+def submission(cluster, out: Path, steps: int, *args: str, envs: str = "Hopper-v5", run_flags=()) -> tuple[str, str]:
+    """A ppo sweep of `steps` steps a run (and run_flags), through sweep.sh --slurm --submit with the test's python (the
+    sweep makes it absolute): the array's job id, and what the sweep printed."""
+    made = subprocess.run(["bash", SWEEP, "--agents", "ppo", "--envs", envs, "--out", str(out), *args, "--slurm",
+                           "--submit", "--", *SHORT, "--total-timesteps", str(steps), *run_flags], capture_output=True,
                           text=True, timeout=120, env={**cluster, "PYTHON": sys.executable})
     assert made.returncode == 0, made.stdout + made.stderr
-    return re.search(r"Submitted batch job (\d+)", made.stdout).group(1)
+    return re.search(r"Submitted batch job (\d+)", made.stdout).group(1), made.stdout
+
+
+def submit(cluster, out: Path, steps: int, *args: str) -> str:
+    """The array's job id of a submission (above) on Hopper-v5."""
+    return submission(cluster, out, steps, *args)[0]
 
 
 def job_state(cluster, job: str) -> dict[str, str]:
@@ -215,3 +221,42 @@ def test_a_task_near_its_time_limit_checkpoints_and_requeues_itself(cluster, tmp
     (checkpoint,) = (out / "runs").glob("*/*/checkpoint.pt")
     assert torch.load(checkpoint, weights_only=True)["global_step"] >= stopped_at
     assert (out / "logs" / "ppo__Hopper-v5__7.stopped").exists()
+
+
+def test_a_second_submission_over_queued_and_running_tasks_leaves_them_to_them(cluster, tmp_path):
+    out, results = tmp_path / "sweep", tmp_path / "results"
+    evaluation = ["--eval-episodes", "2"]
+    first, _ = submission(cluster, out, 2048, "--seeds", "1 2", "--results", str(results), run_flags=evaluation)
+    second, printed = submission(cluster, out, 2048, "--seeds", "1 2 3", "--results", str(results), run_flags=evaluation)
+    for seed in (1, 2):  # running, or still pending: the first array's either way
+        assert re.search(rf"held  ppo__Hopper-v5__{seed} \(by array task {first}_{seed}, (pending|running)\): left to it",
+                         printed), printed
+    assert "2 seeds left to another sweep or array that holds them: ppo__Hopper-v5__1 ppo__Hopper-v5__2" in printed
+    assert "#SBATCH --array=1-1" in Path(re.search(r"^wrote (\S+\.sbatch):", printed, re.M).group(1)).read_text()
+    for job, tasks in ((first, 2), (second, 1)):
+        summary = out / "logs" / f"summary-{job}.txt"  # the summary job's, after the array's last task
+        wait_for(lambda: "sweep: " in text(summary), 240, f"summary of {job}", [out / "logs" / f"slurm-{job}_1.out"])
+        assert text(summary).splitlines()[-1] == f"sweep: {tasks} runs, {tasks} done, 0 failed", text(summary)
+    for seed in (1, 2, 3):  # each trained once: one run directory, one record of one writer
+        assert len(list((out / "runs").glob(f"*/Hopper-v5__ppo__{seed}__*"))) == 1
+        record = json.loads((results / "Hopper-v5" / "ppo" / f"seed{seed}.json").read_text())
+        assert record["eval_episodes"] == 2 and record["resumes"] == []
+    assert "held" not in text(out / "logs" / f"slurm-{second}_1.out")
+
+
+def test_without_time_a_task_has_its_partitions_limit_and_the_summary_names_each_failure(cluster, tmp_path):
+    out = tmp_path / "sweep"
+    # A 2-minute partition: a limit forced above it would leave the array pending (Reason=PartitionTimeLimit).
+    job, _ = submission(cluster, out, 2048, "--seeds", "1", "--slurm-opts", "--partition short",
+                        envs="Hopper-v5 Nope-v9")
+    job_file = next(out.glob("sweep.*.sbatch")).read_text().splitlines()
+    assert "#SBATCH --partition short" in job_file and "#SBATCH --signal=B:USR1@12" in job_file
+    assert not [line for line in job_file if line.startswith(("#SBATCH --time", "#SBATCH -t"))]
+    summary = out / "logs" / f"summary-{job}.txt"
+    wait_for(lambda: "sweep: " in text(summary), 240, "summary", [out / "logs" / f"slurm-{job}_1.out"])
+    assert job_state(cluster, f"{job}_1")["JobState"] == "COMPLETED"
+    assert job_state(cluster, f"{job}_2")["JobState"] == "FAILED"
+    lines = text(summary).splitlines()
+    assert lines[-1] == "sweep: 2 runs, 1 done, 1 failed", lines
+    assert lines[0].startswith("failed: ppo__Nope-v9__1: error: unknown --env 'Nope-v9'")
+    assert lines[0].endswith(f"(see {out}/logs/ppo__Nope-v9__1.log)")

@@ -1,6 +1,7 @@
 """scripts/sweep.sh: grids and plans run on this machine and as a SLURM job array (a fake python stands in for the
 runs), done seeds skipped, stopped runs counted, bad input refused."""
 
+import json
 import os
 import signal
 import subprocess
@@ -101,10 +102,11 @@ def test_slurm_array_maps_task_ids_to_runs_one_to_one(tmp_path, fake_python):
     for line in ("#SBATCH --array=1-6%3", "#SBATCH --partition cpu", "#SBATCH --time=01:00:00", "#SBATCH --mem=4G",
                  "#SBATCH --requeue", "#SBATCH --signal=B:USR1@300", "#SBATCH --open-mode=append"):
         assert line in job
-    assert not any(line.startswith("#SBATCH --time=24") for line in job)  # the default only without --time
-    # A later call with other seeds rewrites commands.tsv, not the file this array reads.
+    # A later call with other seeds writes a list of its own, not the file this array reads; without --time its job
+    # asks for no limit, so each task gets its partition's (tests/test_slurm.py: a partition's shorter limit).
     assert sweep(*args[:-4], "--seeds", "7", "--out", str(out), "--slurm", env=env).returncode == 0
-    assert "#SBATCH --time=24:00:00" in max(out.glob("sweep.*.sbatch"), key=lambda p: p.stat().st_mtime).read_text()
+    later = max(out.glob("sweep.*.sbatch"), key=lambda p: p.stat().st_mtime).read_text().splitlines()
+    assert "#SBATCH --array=1-2" in later and not [line for line in later if line.startswith(("#SBATCH --time", "#SBATCH -t"))]
     for task_id in range(1, 7):  # run the generated job script as SLURM would, one task at a time
         task = subprocess.run(["bash", str(job_path)], env={**env, "SLURM_ARRAY_TASK_ID": str(task_id)},
                               capture_output=True, text=True, timeout=60)
@@ -150,7 +152,7 @@ def test_slurm_refuses_a_python_without_torch_and_gymnasium(tmp_path):
 def test_slurm_signal_lead_fits_the_time_limit(tmp_path, fake_python):
     env, _ = fake_python
     for opts, lead in (("--time=00:02:00", 12), ("-t 1", 10), ("-t 30", 180), ("--time 2-00:00:00", 300),
-                       ("--mem=4G", 300)):  # the default limit, 24 hours
+                       ("--mem=4G", 300)):  # the partition's limit, which no SLURM here can tell
         out = tmp_path / opts.replace(" ", "_")
         assert sweep("--agents", "ppo", "--envs", "Hopper-v5", "--seeds", "1", "--out", str(out), "--slurm",
                      "--slurm-opts", opts, env=env).returncode == 0
@@ -269,3 +271,22 @@ def test_sweep_plan_runs_its_lines_in_order(tmp_path):
     assert result.returncode == 0, result.stderr
     assert [(line.split()[2], line.split()[0]) for line in result.stdout.splitlines()] == [
         ("Swimmer-v5", "ppo_rnd.py"), ("Swimmer-v5", "ppo.py"), ("Hopper-v5", "ppo.py")]
+
+
+def test_two_local_sweeps_at_once_over_one_out_train_each_run_once(tmp_path):
+    out, results = tmp_path / "sweep", tmp_path / "results"
+    args = ["bash", SWEEP, "--agents", "ppo", "--envs", "Hopper-v5", "--seeds", "1 2", "--out", str(out), "--results",
+            str(results), "--", "--total-timesteps", "1024", "--num-steps", "512", "--num-minibatches", "4",
+            "--update-epochs", "2", "--eval-episodes", "2"]
+    env = {**os.environ, "PYTHON": sys.executable}  # real runs: the lock is the scripts' and the sweep's own
+    sweeps = [subprocess.Popen(args, stdout=subprocess.PIPE, text=True, env=env) for _ in range(2)]
+    printed = [sweep_run.communicate(timeout=300)[0] for sweep_run in sweeps]
+    assert [sweep_run.returncode for sweep_run in sweeps] == [0, 0], printed  # nothing left to do for either
+    started = sorted(line for text in printed for line in text.splitlines() if line.startswith(("start", "resume")))
+    assert started == ["start ppo__Hopper-v5__1", "start ppo__Hopper-v5__2"], printed  # each by one sweep, once
+    assert "held  ppo__Hopper-v5__" in "".join(printed)  # the other sweep said it left the run to its holder
+    for seed in (1, 2):
+        assert len(list((out / "runs").glob(f"*/Hopper-v5__ppo__{seed}__*"))) == 1
+        record = json.loads((results / "Hopper-v5" / "ppo" / f"seed{seed}.json").read_text())
+        assert record["eval_episodes"] == 2 and record["resumes"] == []
+    assert not list(out.glob("commands.*.tsv"))  # each sweep read its own list, and removed it
