@@ -62,7 +62,7 @@ import torch.nn as nn
 import tyro
 from torch.utils.tensorboard import SummaryWriter
 
-from wrappers import EnvpoolVectorEnv, EpisodicReward, SeedEnvs
+from wrappers import EnvpoolVectorEnv, EpisodicReward, SeedEnvs, file_safe_id, make_task, missing_extra
 
 
 @dataclass
@@ -101,7 +101,9 @@ class Args:
 
     # Algorithm specific arguments
     env: str = "Hopper-v5"
-    """the Gymnasium id of the task (MuJoCo v5: Hopper, Walker2d, HalfCheetah, Swimmer, Ant, Humanoid)"""
+    """the Gymnasium id of the task (MuJoCo v5: Hopper, Walker2d, HalfCheetah, Swimmer, Ant, Humanoid; the sparse
+    tasks dm_control/cartpole-swingup_sparse-v0 and dm_control/pendulum-swingup-v0, with the dm-control extra, and
+    ee-rl/SparseHalfCheetah-v5: docs/usage.md#tasks)"""
     episodic: bool = True
     """pay the episode's summed reward at its last step and 0 elsewhere (the paper's task, Sec. 5.1)"""
     total_timesteps: int = 3_000_000
@@ -184,9 +186,9 @@ class Args:
 def make_env(env_id: str, episodic: bool, video_dir: str | None = None):
     def thunk():
         if video_dir:  # --capture-video: CleanRL's RecordVideo, on its default (capped cubic) episode schedule
-            env = gym.wrappers.RecordVideo(gym.make(env_id, render_mode="rgb_array"), video_dir, disable_logger=True)
+            env = gym.wrappers.RecordVideo(make_task(env_id, render_mode="rgb_array"), video_dir, disable_logger=True)
         else:
-            env = gym.make(env_id)
+            env = make_task(env_id)  # gym.make, a dict observation flattened, the success rule (wrappers.py)
         # Below the episodic wrapper, so the logged episode return is the true external (dense) sum.
         env = gym.wrappers.RecordEpisodeStatistics(env)
         if episodic:
@@ -1106,6 +1108,8 @@ def check_args(args: Args) -> None:
     if args.total_timesteps < batch_size:
         sys.exit(f"error: --total-timesteps {args.total_timesteps} is less than one rollout "
                  f"(--num-envs x --num-steps = {batch_size})")
+    if missing := missing_extra(args.env):  # before the registry check: an extra registers its ids when imported
+        sys.exit(f"error: {missing}")
     if args.env not in gym.registry:
         close = difflib.get_close_matches(args.env, list(gym.registry), n=3, cutoff=0.6)
         hint = f"; did you mean {' or '.join(close)}?" if close else "; see gymnasium.registry for ids"
@@ -1141,7 +1145,7 @@ def start_run(script: str) -> tuple[Args, list[int], list[str], list[dict] | Non
         sys.exit(f"error: --env-backend envpool: envpool is not installed or lacks {args.env} (pip install envpool, "
                  "or --env-backend gymnasium)")
     seeds = [args.seed + index for index in range(args.num_seeds)]
-    run_names = [f"{args.env}__{args.exp_name}__{seed}__{int(time.time())}" for seed in seeds]
+    run_names = [f"{file_safe_id(args.env)}__{args.exp_name}__{seed}__{int(time.time())}" for seed in seeds]
     if not args.resume:
         run_dirs = []
         for run_name in run_names:  # never mix two runs' event files (same flags, same second)
@@ -1182,11 +1186,12 @@ def check_video(env_id: str) -> None:
     # Loaded after EGL's Mesa (which brings another LLVM), it segfaults; loaded first, both work.
     import torch._dynamo  # noqa: F401
     try:
-        env = gym.make(env_id, render_mode="rgb_array")
+        env = make_task(env_id, render_mode="rgb_array")
         env.reset(seed=0)
         env.render()
         env.close()
     except Exception as error:  # no OpenGL context: mujoco raises several kinds
+        sys.unraisablehook = lambda unraisable: None  # dm_control's half-made context fails again when freed
         sys.exit(f"error: --capture-video needs offscreen rendering, which fails here (MUJOCO_GL="
                  f"{os.environ.get('MUJOCO_GL', 'unset')}: {type(error).__name__}); try MUJOCO_GL=egl or osmesa")
 
@@ -1320,10 +1325,14 @@ def announce_buffers(seeds: list[int], buffers: list[TopKBuffer], was_empty: lis
 
 
 def log_episodes(writers: list[SummaryWriter], recent_returns: list[deque], infos: dict, global_step: int) -> None:
-    """Each episode that ended at this step, in its seed's run: its dense return and length."""
+    """Each episode that ended at this step, in its seed's run: its dense return and length, and on a task with
+    a success rule (wrappers.SUCCESS) whether it succeeded, 1 or 0 under charts/success_rate (their mean over
+    any span of steps is the success rate there)."""
     for k, j in zip(*infos["ended"].nonzero()):
         recent_returns[k].append(float(infos["episode_return"][k, j]))
         writers[k].add_scalar("charts/episodic_return", infos["episode_return"][k, j], global_step)
+        if "success" in infos:
+            writers[k].add_scalar("charts/success_rate", float(infos["success"][k, j]), global_step)
         writers[k].add_scalar("charts/episodic_length", infos["episode_length"][k, j], global_step)
 
 

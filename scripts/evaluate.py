@@ -27,7 +27,7 @@ import torch
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 import ppo  # noqa: E402
-from wrappers import EpisodicReward  # noqa: E402
+from wrappers import EpisodicReward, make_task, missing_extra  # noqa: E402
 
 SCRIPTS = ("ppo", "ppo_rnd", "ppo_gasil", "ee_ppo")
 
@@ -40,7 +40,9 @@ def load(path: Path):
         sys.exit(f"error: {path} is not a checkpoint of one of {', '.join(SCRIPTS)}")
     module = importlib.import_module(script)
     env_id = checkpoint["args"]["env"]
-    probe = gym.make(env_id)
+    if missing := missing_extra(env_id):
+        sys.exit(f"error: {missing}")
+    probe = make_task(env_id)  # the task as the agents made it (wrappers.make_task), here and below
     probe.close()
     # A checkpoint holds one seed (a 1-seed run's, or one seed's of a --num-seeds run): a seed axis of 1.
     agent = module.Agent(probe.observation_space.shape[0], probe.action_space.shape[0], [torch.Generator()])
@@ -77,7 +79,7 @@ def video_env(env_id: str, folder: str) -> gym.Env | None:
         print('video: not recorded: it needs moviepy (pip install -e ".[video]")')
         return None
     try:
-        env = gym.make(env_id, render_mode="rgb_array")
+        env = make_task(env_id, render_mode="rgb_array")
         env.reset(seed=0)
         env.render()
     except Exception as error:  # no OpenGL context: mujoco raises several kinds
@@ -107,10 +109,10 @@ def main() -> None:
     path = args.checkpoint or args.run_dir / "checkpoint.pt"
     checkpoint, agent, obs_rms = load(path)
     env_id = checkpoint["args"]["env"]
-    dense_env = (args.video and video_env(env_id, args.video)) or gym.make(env_id)
+    dense_env = (args.video and video_env(env_id, args.video)) or make_task(env_id)
     dense = run_episodes(dense_env, agent, obs_rms, args.episodes, args.seed)
     dense_env.close()
-    episodic = run_episodes(EpisodicReward(gym.make(env_id)), agent, obs_rms, args.episodes, args.seed)
+    episodic = run_episodes(EpisodicReward(make_task(env_id)), agent, obs_rms, args.episodes, args.seed)
     print(f"{path} ({checkpoint['script']}, {env_id}, step {checkpoint['global_step']}), "
           f"{args.episodes} deterministic episodes:")
     print(f"dense task:    return {np.mean(dense):.1f} ± {np.std(dense):.1f}")

@@ -3,6 +3,7 @@
     python scripts/random_policy.py --env Hopper-v5 --episodes 100
     python scripts/random_policy.py --env Hopper-v5 --out results/random_returns.json   # and store it
     python scripts/random_policy.py --env Ant-v5 --policy zero    # the policy that never moves: print only
+    python scripts/random_policy.py --env dm_control/pendulum-swingup-v0 --policy zero   # a sparse task: and its success rate
 
 Prints the mean and std of the external (dense) episode return, which is also what the episodic task
 pays at each episode's end. With --out it also stores them, with the command and the library versions
@@ -10,15 +11,24 @@ that made them, under the env's name in a JSON table (other envs' entries are ke
 scripts/plot.py's normalised scores. `--policy zero` takes the action 0 at every step instead: where
 standing still is rewarded (Ant's healthy reward outweighs no control cost), it says how far below a
 trivial policy an agent's failure lies. Only the uniform policy is stored: it is the table's floor.
+
+The task is made as the agents make it (wrappers.make_task: dm_control's observations flattened, the sparse
+HalfCheetah registered). On a task with a success rule (wrappers.SUCCESS: the sparse tasks) it also prints, and
+stores as success_rate, the fraction of episodes that succeeded, and the versions of shimmy and dm-control where
+the task is dm_control's.
 """
 
 import argparse
 import json
+import sys
 from importlib.metadata import version
 from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from wrappers import SUCCESS, make_task, missing_extra  # noqa: E402
 
 
 def main() -> None:
@@ -35,13 +45,15 @@ def main() -> None:
     if args.out and args.policy != "uniform":
         parser.error(f"--out stores the uniform policy's return, the floor of normalised scores; --policy "
                      f"{args.policy} only prints")
+    if missing := missing_extra(args.env):
+        parser.error(missing)
     if args.env not in gym.registry:
         parser.error(f"unknown --env {args.env!r}")
     if args.episodes < 1:
         parser.error(f"--episodes must be > 0, got {args.episodes}")
-    env = gym.wrappers.RecordEpisodeStatistics(gym.make(args.env))
+    env = gym.wrappers.RecordEpisodeStatistics(make_task(args.env))
     env.action_space.seed(args.seed)
-    returns = []
+    returns, successes = [], []
     env.reset(seed=args.seed)
     still = np.zeros(env.action_space.shape, env.action_space.dtype)
     while len(returns) < args.episodes:
@@ -49,15 +61,19 @@ def main() -> None:
         _, _, terminated, truncated, info = env.step(action)
         if terminated or truncated:
             returns.append(info["episode"]["r"])
+            successes.append(info.get("success"))
             env.reset()
-    print(f"{args.env}: {args.policy} policy, {args.episodes} episodes: return {np.mean(returns):.1f} ± {np.std(returns):.1f}")
+    success = {"success_rate": float(np.mean(successes))} if args.env in SUCCESS else {}
+    print(f"{args.env}: {args.policy} policy, {args.episodes} episodes: return {np.mean(returns):.1f} ± {np.std(returns):.1f}"
+          + (f", success rate {success['success_rate']:.2f}" if success else ""))
     if args.out:
         table = json.loads(args.out.read_text()) if args.out.exists() else {}
         table[args.env] = {
-            "return": float(np.mean(returns)), "std": float(np.std(returns)), "episodes": args.episodes,
+            "return": float(np.mean(returns)), "std": float(np.std(returns)), "episodes": args.episodes, **success,
             "command": f"python scripts/random_policy.py --env {args.env} --episodes {args.episodes} --seed {args.seed}"
                        f" --out {args.out}",
-            "versions": {name: version(name) for name in ("gymnasium", "mujoco", "numpy")},
+            "versions": {name: version(name) for name in ("gymnasium", "mujoco", "numpy")
+                         + (("shimmy", "dm-control") if args.env.startswith("dm_control/") else ())},
         }
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(dict(sorted(table.items())), indent=1) + "\n")

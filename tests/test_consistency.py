@@ -83,3 +83,25 @@ def test_the_checker_sees_a_difference():
     region = REGIONS["ppo.py"]["ppo update"]
     assert region.replace("clip_coef", "clip_coeff") != REGIONS["ee_ppo.py"]["ppo update"]
     assert "step_seeds(optimizer" in region and "compute_advantages(" in REGIONS["ppo.py"]["values and advantages"]
+
+
+# The tasks every script runs: the paper's six MuJoCo tasks and the sparse ones (docs/usage.md#tasks).
+TASKS = ("Hopper-v5", "Walker2d-v5", "HalfCheetah-v5", "Swimmer-v5", "Ant-v5", "Humanoid-v5",
+         "dm_control/cartpole-swingup_sparse-v0", "dm_control/pendulum-swingup-v0", "ee-rl/SparseHalfCheetah-v5")
+ENV_CHECK = re.compile(r"^    if missing := missing_extra\(args\.env\):.*?unknown --env[^\n]*\n", re.M | re.S)
+
+
+def test_every_script_checks_the_env_in_the_same_words_and_names_the_same_tasks():
+    # check_args and Args are each script's own, but their --env parts are shared: the same check, the same help.
+    checks = {ENV_CHECK.search(parse(script)[0])[0] for script in SCRIPTS}
+    assert len(checks) == 1 and "gym.registry" in next(iter(checks))
+    helps = {re.search(r'    env: str = "Hopper-v5"\n    """.*?"""', parse(script)[0], re.S)[0] for script in SCRIPTS}
+    assert len(helps) == 1
+    assert all(task.split("-v")[0].split("/")[-1] in next(iter(helps)) for task in TASKS)
+
+
+@pytest.mark.parametrize("task", TASKS)
+@pytest.mark.parametrize("script", [script[:-3] for script in SCRIPTS])
+def test_every_script_accepts_every_task(script, task):
+    module = __import__(script)
+    module.check_args(module.Args(env=task))  # returns (a refusal exits)

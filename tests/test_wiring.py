@@ -7,7 +7,7 @@ import pytest
 
 import ee_ppo
 import ppo
-from conftest import SMOKE_FLAGS, run_main
+from conftest import SMOKE_FLAGS, read_scalars, run_main
 
 
 def spy(monkeypatch, owner, name, record):
@@ -106,3 +106,30 @@ def test_a_truncated_episodes_value_target_bootstraps_from_its_final_observation
         bootstrap = 0.0 if episodic else 0.99 * 10.0
         np.testing.assert_allclose(rewards[truncated], scaled_reward[truncated] + bootstrap, rtol=1e-6)
         np.testing.assert_array_equal(rewards[~truncated], scaled_reward[~truncated])
+
+
+@pytest.mark.parametrize("task", ["dm_control/cartpole-swingup_sparse-v0", "dm_control/pendulum-swingup-v0",
+                                  "ee-rl/SparseHalfCheetah-v5"])
+def test_on_a_sparse_task_the_advantages_see_the_episodes_sum_at_its_time_limit_and_0_elsewhere(task, tmp_path,
+                                                                                                monkeypatch):
+    # As on the MuJoCo tasks: the episodic wrapper pays each 1,000-step episode's dense sum at its truncation, a
+    # true end there (no bootstrap). This is ppo.py's short real run on each sparse task (tests/test_sparse_tasks.py
+    # runs the other agents): its success rate is logged beside the return.
+    scaled, reached = [], []
+    spy(monkeypatch, ppo.ReturnScaler, "__call__", scaled)
+    spy(monkeypatch, ppo, "compute_advantages", reached)
+    run_dir = run_main("ppo", SMOKE_FLAGS + ["--env", task, "--eval-episodes", "0"], tmp_path, monkeypatch)
+
+    scalars = read_scalars(run_dir)
+    returns = dict(scalars["charts/episodic_return"])
+    assert sorted(returns) == [1000, 2000]
+    for iteration, ((rewards, _, _, dones, *_), _) in enumerate(reached):
+        (_, r_ext, terminations), scaled_reward = scaled[iteration]
+        run_steps = 512 * iteration + np.arange(1, 513)
+        ends = np.isin(run_steps, sorted(returns)).reshape(1, 512, 1)
+        np.testing.assert_array_equal(dones, ends)
+        assert not terminations.any()  # dm_control's and HalfCheetah's episodes only truncate
+        np.testing.assert_array_equal(r_ext[~ends], 0.0)
+        np.testing.assert_allclose(r_ext[ends], [returns[step] for step in run_steps[ends[0, :, 0]]], rtol=1e-6)
+        np.testing.assert_array_equal(rewards, scaled_reward)  # no bootstrap at an episodic truncation
+    assert [value for _, value in scalars["charts/success_rate"]] == [float(returns[step] > 0) for step in (1000, 2000)]
