@@ -70,7 +70,7 @@ from matplotlib.colors import to_hex  # noqa: E402
 from matplotlib.ticker import EngFormatter, MaxNLocator  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from records import RUN_NAME, final_return  # noqa: E402
+from records import RUN_NAME, env_id_of, final_return  # noqa: E402
 from stats import MIN_SEEDS_FOR_CI, bootstrap_ci, interval, iqm, probability_of_improvement  # noqa: E402
 
 TAG = "charts/episodic_return"
@@ -164,7 +164,7 @@ def load_runs(folders: list[Path]) -> dict[tuple[str, str], list[Run]]:
                 continue
             steps, returns = scalar_curve(events, TAG)
             nu = scalar_curve(events, NU)
-            runs[(match["env"], match["agent"])].append((int(match["seed"]), steps, returns, stage_switches(*nu),
+            runs[(env_id_of(match["env"]), match["agent"])].append((int(match["seed"]), steps, returns, stage_switches(*nu),
                                                          exploring_spans(*nu), final_return(steps, returns)))
     return runs
 

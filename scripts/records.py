@@ -5,14 +5,16 @@
 
 A run directory (named `{env}__{agent}__{seed}__{time}` by the agent scripts; the agent is its
 --exp-name) is finished when its last `charts/SPS` step is the run's last iteration. Its record,
-`OUT/{env}/{agent}/seed{seed}.json`, holds:
+`OUT/{env}/{agent}/seed{seed}.json`, holds (in both names {env} is file-safe, wrappers.file_safe_id: an id's
+'/' as '+', e.g. dm_control+pendulum-swingup-v0; the record's env and flags.env are the id itself):
 - identity: agent, env, seed, and the run's flags (the TEXT tab's hyper-parameters);
 - curves: `charts/episodic_return` averaged over the episodes that end in each --bin steps (10,000 by
   default; null for a bin with none), and, where the run logs them, `charts/nu`,
-  `charts/buffer_return_max` and `losses/entropy` (the policy's, a value per update) averaged per bin in the
-  same way;
+  `charts/buffer_return_max`, `losses/entropy` (the policy's, a value per update) and `charts/success_rate` (the
+  sparse tasks': 1 or 0 an episode, so a bin's mean is its success rate) averaged per bin in the same way;
 - final_return: the mean return of the episodes that end in the run's last 10% of steps (final_return, below),
-  with the count of those episodes;
+  with the count of those episodes, and final_success_rate, where the run logs a success rate: the same episodes'
+  success rate;
 - eval_return and eval_episodes, where the run logs `eval/episodic_return` (the agent scripts' deterministic
   evaluation after training): the mean return of those episodes and their count (a run without, e.g. one
   made before the scripts evaluated, has neither key);
@@ -42,10 +44,13 @@ from pathlib import Path
 import numpy as np
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from wrappers import env_id_of, file_safe_id  # noqa: E402
+
 RUN_NAME = re.compile(r"^(?P<env>.+?)__(?P<agent>.+)__(?P<seed>\d+)__\d+(?:_\d+)?$")
 FINAL_SHARE = 0.1  # a run's final return: the mean return of the episodes that end in its last 10% of steps
 CURVES = {"episodic_return": "charts/episodic_return", "nu": "charts/nu", "buffer_return_max": "charts/buffer_return_max",
-          "entropy": "losses/entropy"}
+          "entropy": "losses/entropy", "success_rate": "charts/success_rate"}
 
 
 def table_rows(text: str) -> dict[str, str]:
@@ -106,7 +111,7 @@ def record(run_dir: Path, bin_size: int) -> dict | None:
     sps = events.Scalars("charts/SPS")
     if sps[-1].step != last_step:
         return None  # unfinished
-    curves, final, episodes = {}, None, 0
+    curves, final, episodes, success = {}, None, 0, {}
     for name, tag in CURVES.items():
         if tag in scalars:
             logged = events.Scalars(tag)
@@ -114,6 +119,8 @@ def record(run_dir: Path, bin_size: int) -> dict | None:
             curves[name] = binned(steps, values, bin_size, last_step)
             if name == "episodic_return":
                 final, episodes = final_return(steps, values), int(final_episodes(steps).sum())
+            if name == "success_rate":
+                success = {"final_success_rate": final_return(steps, values)}
     evaluation = {}
     if "eval/episodic_return" in scalars:
         returns = [e.value for e in events.Scalars("eval/episodic_return")]
@@ -121,8 +128,9 @@ def record(run_dir: Path, bin_size: int) -> dict | None:
     starts = [(step, table_rows(written)) for step, written in text.get("provenance/text_summary", [])]
     provenance = starts[0][1] if starts else {}
     walls = [e.wall_time for tag in scalars for e in events.Scalars(tag)]
-    return {"agent": match["agent"], "env": match["env"], "seed": int(match["seed"]), "flags": flags,
-            "bin_steps": bin_size, "curves": curves, "final_return": final, "final_episodes": episodes, **evaluation,
+    return {"agent": match["agent"], "env": env_id_of(match["env"]), "seed": int(match["seed"]), "flags": flags,
+            "bin_steps": bin_size, "curves": curves, "final_return": final, "final_episodes": episodes, **success,
+            **evaluation,
             "steps": last_step, "wall_time_s": round(max(walls) - min(walls), 1), "sps": int(sps[-1].value),
             "provenance": {key: value(v) if key == "dirty" else v for key, v in provenance.items()},
             "resumes": [{"step": step, "commit": rows.get("commit"), "dirty": value(rows.get("dirty", "None"))}
@@ -131,8 +139,8 @@ def record(run_dir: Path, bin_size: int) -> dict | None:
 
 
 def record_path(out: Path, env: str, agent: str, seed: int) -> Path:
-    """Where a run's record goes in a store: OUT/{env}/{agent}/seed{seed}.json."""
-    return out / env / agent / f"seed{seed}.json"
+    """Where a run's record goes in a store: OUT/{env}/{agent}/seed{seed}.json, {env} file-safe (file_safe_id)."""
+    return out / file_safe_id(env) / agent / f"seed{seed}.json"
 
 
 def record_paths(store: Path) -> list[Path]:

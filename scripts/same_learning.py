@@ -41,7 +41,7 @@ def main() -> None:
         if not store.is_dir():
             parser.error(f"no such folder: {store}")
     a, b = finals(args.store_a), finals(args.store_b)
-    cells = [tuple(cell.split("/", 1)) for cell in args.cells] if args.cells else sorted(set(a) & set(b))
+    cells = [tuple(cell.rsplit("/", 1)) for cell in args.cells] if args.cells else sorted(set(a) & set(b))  # an id may hold '/'
     if missing := [f"{env}/{agent}" for env, agent in cells if len(a.get((env, agent), [])) < 2
                    or len(b.get((env, agent), [])) < 2]:
         sys.exit(f"error: {missing[0]} lacks two or more seeds in one of the stores")

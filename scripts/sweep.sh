@@ -62,6 +62,7 @@ SLURM_TIME_DEFAULT="24:00:00"  # a task's limit unless --slurm-opts gives --time
 PYTHON="${PYTHON:-python}"
 STOPPED=75  # a task's exit status when its run was stopped with its checkpoint kept (sysexits' EX_TEMPFAIL)
 die() { echo "sweep.sh: error: $*" >&2; exit 2; }
+file_safe() { printf '%s' "${1//\//+}"; }  # an env id in keys, logs, markers, record folders: '/' as '+' (wrappers.file_safe_id)
 
 agents="" envs="" plan="" seeds="" workers=1 workers_given=0 per_process=1 out="" results="" task_commands="" dry_run=0 slurm=0 submit=0 slurm_opts="" task=""
 extra=()
@@ -194,8 +195,8 @@ for seed in $seeds; do [[ "$seed" =~ ^[0-9]+$ ]] || die "seeds must be integers,
 
 # One line per run: the seeds not done yet, consecutive ones packed up to $per_process a process.
 add_run() {  # agent env first count
-    local key="$1__$2__$3" num_seeds=""
-    ((${4} > 1)) && key="$1__$2__$3-$(($3 + $4 - 1))" num_seeds=" --num-seeds $4"
+    local key="$1__$(file_safe "$2")__$3" num_seeds=""
+    ((${4} > 1)) && key="$key-$(($3 + $4 - 1))" num_seeds=" --num-seeds $4"
     printf '%s\t%s --env %q --seed %s%s --exp-name %s --runs-dir %q%s\n' "$key" "${AGENT[$1]}" "$2" "$3" \
         "$num_seeds" "$1" "$out/runs/$key" "$( ((${#extra[@]})) && printf ' %q' "${extra[@]}")" >> "$commands"
 }
@@ -203,7 +204,7 @@ add_run() {  # agent env first count
 for pair in "${pairs[@]}"; do
     env="${pair%% *}" agent="${pair#* }" first="" count=0
     for seed in $(printf '%s\n' $seeds | sort -n -u); do
-        if seed_done "$out/logs/${agent}__${env}__$seed.done"; then echo "skip  ${agent}__${env}__$seed (done)"; continue; fi
+        if seed_done "$out/logs/${agent}__$(file_safe "$env")__$seed.done"; then echo "skip  ${agent}__$(file_safe "$env")__$seed (done)"; continue; fi
         if [[ -n "$first" ]] && ((seed == first + count && count < per_process)); then
             count=$((count + 1))
         else

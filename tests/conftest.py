@@ -14,6 +14,7 @@ from torch.utils.tensorboard import SummaryWriter
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
+from wrappers import file_safe_id  # noqa: E402
 
 # A rollout of 512 steps, 4 minibatches, 2 epochs: a few seconds per run, every code path taken.
 SMOKE_FLAGS = ["--total-timesteps", "2048", "--num-steps", "512", "--num-minibatches", "4", "--update-epochs", "2"]
@@ -73,7 +74,7 @@ def write_record(folder: Path, env: str, agent: str, seed: int, final: float, nu
     ee_ppo.py agent's flags hold its --explore-steps, --period and --duty defaults (300k, 1M, 0.25); provenance by
     default a clean tree at commit 000...; resumes by default none, and None for a record made before records.py
     noted them (no key)."""
-    path = folder / env / agent / f"seed{seed}.json"
+    path = folder / file_safe_id(env) / agent / f"seed{seed}.json"
     path.parent.mkdir(parents=True, exist_ok=True)
     flags = {"exp_name": agent, "seed": seed, "env": env, "episodic": True, "total_timesteps": steps,
              "num_envs": 1, "num_steps": 2000}
@@ -87,7 +88,7 @@ def write_record(folder: Path, env: str, agent: str, seed: int, final: float, nu
         "final_episodes": 40, "steps": steps, "wall_time_s": 60.0, "sps": 1666,
         "provenance": provenance or {"commit": "0" * 40, "dirty": False},
         **({} if resumes is None else {"resumes": list(resumes)}),
-        "run_dir": f"{env}__{agent}__{seed}__1700000000"},
+        "run_dir": f"{file_safe_id(env)}__{agent}__{seed}__1700000000"},
         indent=1) + "\n")
 
 
@@ -102,7 +103,7 @@ def sweep(*args, env=None):
 def write_run(folder, env, agent, seed, steps, returns, scalars=None, flags=None):
     """A run directory as the agent scripts name and log it: the returns at the steps, and any more scalars (tag ->
     (steps, values)); with flags (its TEXT tab's), a finished run: charts/SPS at its last step, as records.py asks."""
-    writer = SummaryWriter(str(folder / f"{env}__{agent}__{seed}__1700000000"))
+    writer = SummaryWriter(str(folder / f"{file_safe_id(env)}__{agent}__{seed}__1700000000"))
     for tag, (tag_steps, values) in {"charts/episodic_return": (steps, returns), **(scalars or {})}.items():
         for step, value in zip(tag_steps, values):
             writer.add_scalar(tag, value, step)

@@ -47,3 +47,28 @@ def test_a_record_holds_the_evaluation_after_training_where_the_run_has_one(tmp_
     assert (evaluated["eval_return"], evaluated["eval_episodes"]) == (30.0, 3)
     assert evaluated["final_return"] == older["final_return"] == 1.0  # the evaluation is not a training episode
     assert not {"eval_return", "eval_episodes"} & older.keys()
+
+
+def test_a_sparse_tasks_record_keeps_its_success_rate_under_a_file_safe_folder_and_its_own_id(tmp_path):
+    # A run on dm_control/cartpole-swingup_sparse-v0, named as the scripts name it (write_run: wrappers.file_safe_id).
+    runs, records, task = tmp_path / "runs", tmp_path / "results", "dm_control/cartpole-swingup_sparse-v0"
+    steps = 1000 * np.arange(1, 11)
+    successes, returns = np.array([0, 0, 1, 0, 1, 1, 0, 1, 1, 1.0]), np.array([0, 0, 3, 0, 5, 8, 0, 9, 20, 40.0])
+    flags = {"env": task, "total_timesteps": 10_000, "num_envs": 1, "num_steps": 1000}
+    write_run(runs, task, "ppo", 1, steps, returns, flags=flags,
+              scalars={"charts/success_rate": (steps, successes)})
+    made = subprocess.run([sys.executable, str(REPO / "scripts" / "records.py"), str(runs), "--out", str(records),
+                           "--bin", "5000"], capture_output=True, text=True, timeout=120)
+    assert made.returncode == 0 and "1 made" in made.stdout, made.stdout + made.stderr
+    sys.path.insert(0, str(REPO / "scripts"))
+    import plot
+    import records as records_module
+
+    (path,) = records_module.record_paths(records)  # the store's layout, one folder deep, as for any task
+    assert path == records / "dm_control+cartpole-swingup_sparse-v0" / "ppo" / "seed1.json"
+    record = json.loads(path.read_text())
+    assert record["env"] == record["flags"]["env"] == task  # the id itself, '/' and all
+    assert record["curves"]["success_rate"] == [0.4, 0.8]  # the rate of the episodes that end in each bin
+    assert (record["final_success_rate"], record["final_episodes"], record["final_return"]) == (1.0, 2, 30.0)
+    assert records_module.record_path(records, task, "ppo", 1) == path
+    assert set(plot.load_runs([runs])) == set(plot.load_runs([records])) == {(task, "ppo")}  # events and record agree

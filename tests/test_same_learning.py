@@ -31,3 +31,18 @@ def test_a_cell_with_too_few_seeds_is_a_one_line_error(tmp_path):
     write_record(tmp_path / "b", "Hopper-v5", "ppo", 1, 100.0)
     result = compare(tmp_path / "a", tmp_path / "b", "--cells", "Hopper-v5/ppo")
     assert result.returncode == 1 and result.stderr.strip() == "error: Hopper-v5/ppo lacks two or more seeds in one of the stores"
+
+
+def test_a_cell_of_a_task_whose_id_holds_a_slash_is_named_by_its_id(tmp_path, monkeypatch, capsys):
+    sys.path.insert(0, str(REPO / "scripts"))
+    import same_learning
+
+    task = "dm_control/cartpole-swingup_sparse-v0"  # its records lie under dm_control+cartpole-swingup_sparse-v0/
+    for seed, final in enumerate([10, 20, 30], start=1):
+        write_record(tmp_path / "a", task, "ppo", seed, final)
+        write_record(tmp_path / "b", task, "ppo", seed, final)
+    # In-process, the bootstrap stubbed (the test above runs it): only how --cells names the cell is checked here.
+    monkeypatch.setattr(same_learning, "probability_with_ci", lambda *args, **kwargs: (0.5, 0.0, 1.0))
+    monkeypatch.setattr(sys, "argv", ["same_learning.py", str(tmp_path / "a"), str(tmp_path / "b"), "--cells", f"{task}/ppo"])
+    same_learning.main()
+    assert f"| {task} | ppo | 20.0 ± 10.0 (3 seeds) |" in capsys.readouterr().out

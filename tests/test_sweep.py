@@ -269,3 +269,23 @@ def test_sweep_plan_runs_its_lines_in_order(tmp_path):
     assert result.returncode == 0, result.stderr
     assert [(line.split()[2], line.split()[0]) for line in result.stdout.splitlines()] == [
         ("Swimmer-v5", "ppo_rnd.py"), ("Swimmer-v5", "ppo.py"), ("Hopper-v5", "ppo.py")]
+
+
+def test_an_env_id_with_a_slash_runs_under_its_file_safe_name_in_keys_logs_markers_and_records(tmp_path, fake_python):
+    env, calls = fake_python
+    out, results, task = tmp_path / "sweep", tmp_path / "results", "dm_control/cartpole-swingup_sparse-v0"
+    safe = "dm_control+cartpole-swingup_sparse-v0"  # wrappers.file_safe_id(task)
+    (out / "logs").mkdir(parents=True)
+    (out / "logs" / f"ppo__{safe}__1.done").touch()  # seed 1 done here, seed 2 on another machine (its record)
+    (results / safe / "ppo").mkdir(parents=True)
+    (results / safe / "ppo" / "seed2.json").write_text("{}")
+    args = ["--agents", "ppo", "--envs", task, "--seeds", "1 2 3 4", "--seeds-per-process", "2", "--out", str(out),
+            "--results", str(results)]
+    result = sweep(*args, env=env)
+    assert result.returncode == 0, result.stderr
+    assert f"skip  ppo__{safe}__1 (done)" in result.stdout and f"skip  ppo__{safe}__2 (done)" in result.stdout
+    (run,) = [line for line in calls.read_text().splitlines() if line.startswith("ppo.py")]
+    assert run == f"ppo.py --env {task} --seed 3 --num-seeds 2 --exp-name ppo --runs-dir {out}/runs/ppo__{safe}__3-4"
+    assert sorted(p.name for p in (out / "logs").iterdir()) == [f"ppo__{safe}__{name}" for name in
+                                                                ("1.done", "3-4.log", "3.done", "4.done")]
+    assert "sweep: 0 runs" in sweep(*args, env=env).stdout  # every seed done: its markers are found again
