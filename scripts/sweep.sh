@@ -66,6 +66,7 @@ REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 PYTHON="${PYTHON:-python}"
 STOPPED=75  # a task's exit status when its run was stopped with its checkpoint kept (sysexits' EX_TEMPFAIL)
 die() { echo "sweep.sh: error: $*" >&2; exit 2; }
+file_safe() { printf '%s' "${1//\//+}"; }  # an env id in keys, logs, markers, record folders: '/' as '+' (wrappers.file_safe_id)
 
 agents="" envs="" plan="" seeds="" workers=1 workers_given=0 per_process=1 out="" results="" task_commands="" dry_run=0 slurm=0 submit=0 slurm_opts="" task="" summary=0 array_job=""
 extra=()
@@ -311,8 +312,8 @@ fi
 stamp="$(date +%Y%m%d-%H%M%S)-$$"
 commands="$out/commands.$stamp.tsv"
 add_run() {  # agent env first count
-    local key="$1__$2__$3" num_seeds=""
-    ((${4} > 1)) && key="$1__$2__$3-$(($3 + $4 - 1))" num_seeds=" --num-seeds $4"
+    local key="$1__$(file_safe "$2")__$3" num_seeds=""
+    ((${4} > 1)) && key="$key-$(($3 + $4 - 1))" num_seeds=" --num-seeds $4"
     printf '%s\t%s --env %q --seed %s%s --exp-name %s --runs-dir %q%s\n' "$key" "${AGENT[$1]}" "$2" "$3" \
         "$num_seeds" "$1" "$out/runs/$key" "$( ((${#extra[@]})) && printf ' %q' "${extra[@]}")" >> "$commands"
 }
@@ -321,11 +322,11 @@ left=()  # the seeds left to another sweep or array
 for pair in "${pairs[@]}"; do
     env="${pair%% *}" agent="${pair#* }" first="" count=0
     for seed in $(printf '%s\n' $seeds | sort -n -u); do
-        marker="$out/logs/${agent}__${env}__$seed.done"
-        if seed_done "$marker"; then echo "skip  ${agent}__${env}__$seed (done)"; continue; fi
+        name="${agent}__$(file_safe "$env")__$seed" marker="$out/logs/${agent}__$(file_safe "$env")__$seed.done"
+        if seed_done "$marker"; then echo "skip  $name (done)"; continue; fi
         holder="${queued[$marker]-}"
         if [[ -n "$holder" ]] || seed_held "$marker"; then
-            echo "held  ${agent}__${env}__$seed (by $holder): left to it"; left+=("${agent}__${env}__$seed"); continue
+            echo "held  $name (by $holder): left to it"; left+=("$name"); continue
         fi
         if [[ -n "$first" ]] && ((seed == first + count && count < per_process)); then
             count=$((count + 1))

@@ -96,3 +96,28 @@ def test_a_run_directory_two_writers_shared_gets_no_record(tmp_path):
     assert ("Hopper-v5__ppo__3__1700000000: its evaluation is 4 episodes from 2 writers, where its flags ask for 2 "
             "from one") in errors[1]
     assert sorted(path.name for path in (records / "Hopper-v5" / "ppo").iterdir()) == ["seed1.json"]  # the lineage
+
+
+def test_a_sparse_tasks_record_keeps_its_success_rate_under_a_file_safe_folder_and_its_own_id(tmp_path):
+    # A run on dm_control/cartpole-swingup_sparse-v0, named as the scripts name it (write_run: wrappers.file_safe_id).
+    runs, records, task = tmp_path / "runs", tmp_path / "results", "dm_control/cartpole-swingup_sparse-v0"
+    steps = 1000 * np.arange(1, 11)
+    successes, returns = np.array([0, 0, 1, 0, 1, 1, 0, 1, 1, 1.0]), np.array([0, 0, 3, 0, 5, 8, 0, 9, 20, 40.0])
+    flags = {"env": task, "total_timesteps": 10_000, "num_envs": 1, "num_steps": 1000}
+    write_run(runs, task, "ppo", 1, steps, returns, flags=flags,
+              scalars={"charts/success_rate": (steps, successes)})
+    made = subprocess.run([sys.executable, str(REPO / "scripts" / "records.py"), str(runs), "--out", str(records),
+                           "--bin", "5000"], capture_output=True, text=True, timeout=120)
+    assert made.returncode == 0 and "1 made" in made.stdout, made.stdout + made.stderr
+    sys.path.insert(0, str(REPO / "scripts"))
+    import plot
+    import records as records_module
+
+    (path,) = records_module.record_paths(records)  # the store's layout, one folder deep, as for any task
+    assert path == records / "dm_control+cartpole-swingup_sparse-v0" / "ppo" / "seed1.json"
+    record = json.loads(path.read_text())
+    assert record["env"] == record["flags"]["env"] == task  # the id itself, '/' and all
+    assert record["curves"]["success_rate"] == [0.4, 0.8]  # the rate of the episodes that end in each bin
+    assert (record["final_success_rate"], record["final_episodes"], record["final_return"]) == (1.0, 2, 30.0)
+    assert records_module.record_path(records, task, "ppo", 1) == path
+    assert set(plot.load_runs([runs])) == set(plot.load_runs([records])) == {(task, "ppo")}  # events and record agree
