@@ -308,5 +308,6 @@ def test_an_env_id_with_a_slash_runs_under_its_file_safe_name_in_keys_logs_marke
     (run,) = [line for line in calls.read_text().splitlines() if line.startswith("ppo.py")]
     assert run == f"ppo.py --env {task} --seed 3 --num-seeds 2 --exp-name ppo --runs-dir {out}/runs/ppo__{safe}__3-4"
     assert sorted(p.name for p in (out / "logs").iterdir()) == [f"ppo__{safe}__{name}" for name in
-                                                                ("1.done", "3-4.log", "3.done", "4.done")]
+                                                                ("1.done", "3-4.log", "3.done", "3.lock", "4.done",
+                                                                 "4.lock")]  # each seed run here, locked
     assert "sweep: 0 runs" in sweep(*args, env=env).stdout  # every seed done: its markers are found again
