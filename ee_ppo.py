@@ -988,8 +988,11 @@ def main() -> None:
         clipped_fraction, epochs_done = torch.zeros(num_seeds), torch.zeros(num_seeds)
         logged = {}  # each seed's figures of the last minibatch it trained on, as CleanRL logs them
         for _ in range(num_epochs):
-            # Shuffle once per epoch; the minibatches are then contiguous slices (views, no copies).
-            perm = trained_idx[torch.stack([torch.randperm(len(trained_idx), generator=generator) for generator in generators])]
+            # Shuffle once per epoch; the minibatches are then contiguous slices (views, no copies). A seed whose
+            # target-KL stop was hit draws no more shuffles: its generator goes on as it does alone.
+            perm = trained_idx[torch.stack([torch.randperm(len(trained_idx), generator=generator) if seed_updating
+                                            else torch.arange(len(trained_idx))  # a stand-in it does not train on
+                                            for generator, seed_updating in zip(generators, updating.tolist())])]
             shuffled = [batch[each_seed, perm] for batch in (b_obs, b_actions, b_logprobs, b_advantages, b_returns, b_values)]
             ratios = []  # detached, for the clip fraction, counted once per epoch
             for start in range(0, minibatch_size * args.num_minibatches, minibatch_size):
