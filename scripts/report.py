@@ -51,8 +51,9 @@ STORE/started_over.json, written by hand when it happens, lists the runs begun a
 run whose checkpoint stayed on a machine that went away (run directories live outside the checkout, and a
 session on a new machine goes on from the committed records), as a JSON list of {"env", "agent", "seeds",
 "lost_at_step", "commit"}, lost_at_step null where no step was kept (the machine took the run's console with
-it). A record never shows this (the second run knows nothing of the first), and a careful experimenter reports
-every repeated run, so the page names them.
+it), and optionally "about_step" and "noted_in" (a step known only roughly, and the commit whose message says
+it) and "env_backend" (what stepped the lost run). A record never shows this (the second run knows nothing of
+the first), and a careful experimenter reports every repeated run, so the page names them.
 
 The 3M-step grid (Fig. 3's agents but ppo_rnd, on Hopper, Walker2d and HalfCheetah, then Swimmer; seeds 1-5,
 3,000,000 steps; scripts/campaign_3m.plan) has its own store, STORE/3m/{env}/{agent}/seed{S}.json, and its own
@@ -757,19 +758,29 @@ def started_over(store: Path) -> list[str]:
     if not path.exists():
         return []
     try:
+        entries = json.loads(path.read_text())
         lost = [(entry["env"], entry["agent"], [int(seed) for seed in entry["seeds"]],
-                 None if entry["lost_at_step"] is None else int(entry["lost_at_step"]), str(entry["commit"])[:7])
-                for entry in json.loads(path.read_text())]
+                 stopped_at(entry, str(entry["commit"])[:7])) for entry in entries]
     except (ValueError, KeyError, TypeError) as error:
         sys.exit(f"error: {path} is not a list of {{env, agent, seeds, lost_at_step, commit}} "
                  f"({type(error).__name__}: {error})")
-    runs = sum(len(seeds) for _, _, seeds, _, _ in lost)
+    runs = sum(len(seeds) for _, _, seeds, _ in lost)
     return [f"- Started over from step 0: {runs} runs. Each was stopped with its checkpoint on a machine that went "
             "away, and ran again from the start on the next; the first run's steps are lost, and its record, if "
             "any, is the second run's: " + "; ".join(
-                f"{cell_seeds(env, agent, seeds)}, the first run stopped "
-                + ("at a step not recorded" if step is None else f"at step {step:,}") + f" (at `{commit}`)"
-                for env, agent, seeds, step, commit in lost)]
+                f"{cell_seeds(env, agent, seeds)}, the first run stopped {stopped}"
+                for env, agent, seeds, stopped in lost)]
+
+
+def stopped_at(entry: dict, commit: str) -> str:
+    """Where a started-over run's first run stopped, what stepped it and at which commit, as started_over says it."""
+    step, about = entry["lost_at_step"], entry.get("about_step")
+    said = (f"at step {int(step):,}" if step is not None else f"at about step {int(about):,}" if about is not None
+            else "at a step not recorded")
+    backend = f" on {entry['env_backend']}'s envs" if "env_backend" in entry else ""
+    noted = (f"; the exact step was not kept, the message of commit `{str(entry['noted_in'])[:7]}` gives it"
+             if step is None and about is not None else "")
+    return f"{said}{backend} (at `{commit}`{noted})"
 
 
 def agent_changes(commits: list[str], repo: Path = REPO) -> str:

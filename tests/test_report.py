@@ -135,7 +135,9 @@ def test_a_partial_store_says_what_is_missing_and_claims_are_pending(store):
     (store / "started_over.json").write_text(json.dumps(  # checkpoints lost with a machine: ran again from step 0
         [{"env": "Hopper-v5", "agent": "ppo", "seeds": [1, 2], "lost_at_step": 268288, "commit": "abcdef0" + "1" * 33},
          {"env": "Humanoid-v5", "agent": "ppo_rnd", "seeds": [4], "lost_at_step": 4096, "commit": "1234567"},
-         {"env": "Ant-v5", "agent": "ppo", "seeds": [3], "lost_at_step": None, "commit": "1234567"}]))
+         {"env": "Ant-v5", "agent": "ppo", "seeds": [3], "lost_at_step": None, "commit": "1234567"},
+         {"env": "Swimmer-v5", "agent": "ppo", "seeds": [2], "lost_at_step": None, "about_step": 650000,
+          "noted_in": "8960200" + "0" * 33, "env_backend": "Gymnasium", "commit": "1234567"}]))
     made, doc = make_doc(store)
     assert made.returncode == 0, made.stderr
     assert "from the compact records (scripts/records.py) under" in doc
@@ -149,11 +151,13 @@ def test_a_partial_store_says_what_is_missing_and_claims_are_pending(store):
             "Hopper-v5 ee_first_exp seeds 1 2 3 at step 233,472 (at `1234567`, dirty tree), then 491,520 (at "
             "`7654321`)\n") in doc
     assert "- 1 records were made before scripts/records.py noted resumes: whether those runs were stopped" in doc
-    assert ("- Started over from step 0: 4 runs. Each was stopped with its checkpoint on a machine that went away, "
+    assert ("- Started over from step 0: 5 runs. Each was stopped with its checkpoint on a machine that went away, "
             "and ran again from the start on the next; the first run's steps are lost, and its record, if any, is the "
             "second run's: Hopper-v5 ppo seeds 1 2, the first run stopped at step 268,288 (at `abcdef0`); Humanoid-v5 "
             "ppo_rnd seed 4, the first run stopped at step 4,096 (at `1234567`); Ant-v5 ppo seed 3, the first run "
-            "stopped at a step not recorded (at `1234567`)\n") in doc
+            "stopped at a step not recorded (at `1234567`); Swimmer-v5 ppo seed 2, the first run stopped at about "
+            "step 650,000 on Gymnasium's envs (at `1234567`; the exact step was not kept, the message of commit "
+            "`8960200` gives it)\n") in doc
     fig3 = doc.split("- **Fig. 3: the five agents on the six tasks**: ")[1].split("\n- **")[0]
     assert fig3.splitlines() == [
         "10 of 150 runs; missing or short of seeds (agent: seeds present):",
