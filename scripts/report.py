@@ -79,7 +79,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import plot  # noqa: E402
 from records import final_start, final_steps, record_paths  # noqa: E402
-from stats import MIN_SEEDS_FOR_CI, interval, probability_with_ci, welch  # noqa: E402
+from stats import (MIN_SEEDS_FOR_CI, RESAMPLES, Estimate, interval, may_cross, probability_with_ci,  # noqa: E402
+                   redrawn_bounds, resampled, welch)
 
 SEEDS = [1, 2, 3, 4, 5]
 STEPS = 1_000_000
@@ -158,10 +159,12 @@ class Page(NamedTuple):
 
 class Answer(NamedTuple):
     """A claim's answer (yes, no, unclear, `pending (k of n runs)`, or a question's own words), the evidence the
-    page shows below its rule, and what its rule's text quotes of the answer (claim (d): its second part's)."""
+    page shows below its rule, what its rule's text quotes of the answer (claim (d): its second part's), and,
+    where the answer reads bootstrap intervals, what it is under each bootstrap seed of EDGE_SEEDS (by_seed)."""
     answer: str
     evidence: list[str]
     quoted: dict[str, str] = {}
+    by_seed: tuple[str, ...] = ()
 
 
 class Claim(NamedTuple):
@@ -308,7 +311,7 @@ QUESTIONS_3M = [  # the 3M page
 
 def answered(claim: Claim, page: Page) -> tuple[str, str, list[str]]:
     """A claim's answer from the page's records, its rule as the page prints it, and its evidence."""
-    answer, evidence, quoted = claim.answer(page)
+    answer, evidence, quoted, _ = claim.answer(page)
     return answer, claim.rule.format(**RULE_VALUES, **claim.terms, page_1m=page.page_1m, **quoted), evidence
 
 
@@ -371,7 +374,7 @@ def improvement(records: Records, env: str, agent: str, baseline: str,
     task: ties half), with its 95% stratified-bootstrap CI where each has 5 seeds (else nan); None without runs
     of both. With `at`, their returns at that step (finals) in place of their final returns."""
     x, y = finals(records, env, agent, at)[:, None], finals(records, env, baseline, at)[:, None]
-    return probability_with_ci(x, y) if x.size and y.size else None
+    return edge_label(probability_with_ci(x, y), f"P({agent} > {baseline}) on {env}") if x.size and y.size else None
 
 
 def improvement_table(records: Records, tasks: list[str], agents: list[str], baselines: list[str],
@@ -397,10 +400,81 @@ def above_half(found: list[tuple[float, float, float]]) -> str:
             "no" if any(high < 0.5 for _, _, high in found) else "unclear")
 
 
+# ======== Answers at a rule's edge: a bound within its bootstrap's own noise of the rule's threshold ========
+# Each interval is printed from one bootstrap, RESAMPLES resamples under seed 0. A rule's bound that lies within that
+# bootstrap's noise of its threshold (stats.may_cross) is drawn again under each of these seeds, and the rule
+# answered again; where the answers differ the page says "at the rule's edge" with each reading, rather than
+# drawing more resamples for that bound: scripts/bootstrap_noise.py measures, for every bound drawn again, how far
+# it moves at larger counts, and the records' one bound at the edge needs far more than a page can afford.
+EDGE_SEEDS = range(20)
+NEAR_BOUNDS: list | None = None  # set to a list (scripts/bootstrap_noise.py), seed_answers adds each bound it redraws
+EDGE_TEXT = (f"Where a bound a rule reads lies within its bootstrap's own noise of the rule's threshold, so that "
+             f"drawn again under {len(EDGE_SEEDS)} bootstrap seeds (seed 0 the one printed) it falls on both sides, "
+             "the answer says **at the rule's edge** and gives each reading with the seeds that give it.")
+
+
+def edge_label(estimate: Estimate, label: str) -> Estimate:
+    """The estimate, named for the page's line where its bound is at the rule's edge."""
+    estimate.label = label
+    return estimate
+
+
+def seed_answers(rule: Callable[[list], str], found: list, thresholds: list[float] | None = None
+                 ) -> tuple[list[str], list[str]]:
+    """The rule's answer of found ((estimate, low, high) each; an Estimate's bounds can be drawn again) under each
+    seed of EDGE_SEEDS, seed 0's first: a bound that stats.may_cross its threshold (0.5, or thresholds' item) is
+    drawn again under every seed, any other is kept, as no seed would put it past the threshold. Also a line for
+    each bound that lies on both sides of its threshold over the seeds."""
+    redrawn, lines = [], []
+    for i, chance in enumerate(found):
+        threshold, bounds = 0.5 if thresholds is None else thresholds[i], None
+        if isinstance(chance, Estimate) and not np.isnan(chance[1]):
+            values = resampled(chance.statistic, *chance.scores, seed=EDGE_SEEDS[0])
+            if may_cross(values, "low", threshold) or may_cross(values, "high", threshold):
+                if NEAR_BOUNDS is not None:
+                    NEAR_BOUNDS.append((chance, threshold))
+                bounds = np.vstack([[chance[1], chance[2]],
+                                    redrawn_bounds(chance.statistic, *chance.scores, seeds=EDGE_SEEDS[1:])])
+                for side, moved in (("lower", bounds[:, 0]), ("upper", bounds[:, 1])):
+                    past = moved > threshold if side == "lower" else moved < threshold  # the rule's reading
+                    if 0 < past.sum() < len(moved):
+                        lines.append(f"- At the rule's edge: the {side} bound of the 95% CI of "
+                                     f"{getattr(chance, 'label', 'an estimate')}, {moved[0]:.3f} as printed (bootstrap "
+                                     f"seed 0), is {moved.min():.3f}"
+                                     f"-{moved.max():.3f} over {len(EDGE_SEEDS)} bootstrap seeds of {RESAMPLES:,} "
+                                     f"resamples each, on both sides of the rule's {threshold:g}.")
+        redrawn.append(bounds)
+    answers = [rule([chance if bounds is None else (chance[0], *bounds[seed])
+                     for chance, bounds in zip(found, redrawn)]) for seed in range(len(EDGE_SEEDS))]
+    return answers, lines
+
+
+def read(answers: list[str], lines: list[str]) -> tuple[str, list[str]]:
+    """The page's answer of a rule's answers under each bootstrap seed (seed_answers'): the answer where they agree;
+    else "at the rule's edge" with each reading, and lines saying which bound moves and how many seeds give each."""
+    readings = Counter(answers)
+    if len(readings) == 1:
+        return answers[0], []
+    said = " and ".join(f"**{reading}** under {count}" for reading, count in readings.items())
+    return (f"at the rule's edge ({', or '.join(readings)})",
+            [*lines, f"- So the answer is {said} of the {len(answers)} seeds ({answers[0]} under seed 0's, the "
+                     "intervals printed): the bootstrap's own noise decides between them, and each reading stands."])
+
+
+def by_rule(rule: Callable[[list], str], found: list, waiting: str, evidence: list[str],
+            thresholds: list[float] | None = None) -> Answer:
+    """A claim's Answer by its rule of found: `waiting` (pending) where runs are missing, else the rule's answer, or
+    at the rule's edge (read) with its lines after the evidence."""
+    if waiting:
+        return Answer(waiting, evidence)
+    answers, lines = seed_answers(rule, found, thresholds)
+    answer, edge = read(answers, lines)
+    return Answer(answer, [*evidence, *([""] if edge and evidence else []), *edge], {}, tuple(answers))
+
+
 def claim_a(records: Records, baselines: list[str]) -> Answer:
     found, table = improvement_table(records, MAIN_TASKS, EE_AGENTS, baselines)
-    answer = pending(records, EE_AGENTS + baselines, MAIN_TASKS) or above_half(found)  # pending, else all have CIs
-    return Answer(answer, table)
+    return by_rule(above_half, found, pending(records, EE_AGENTS + baselines, MAIN_TASKS), table)  # all with CIs
 
 
 def equivalence(records: Records, randoms: dict[str, float], agents: list[str], tasks: list[str]) -> Answer:
@@ -431,7 +505,7 @@ def equivalence(records: Records, randoms: dict[str, float], agents: list[str], 
 
 
 def claim_c(records: Records, randoms: dict[str, float], stds: dict[str, float]) -> Answer:
-    lines, below, above = [], [], []
+    lines, found, thresholds = [], [], []  # each CI with a threshold to lie below, or wholly above
     for env in FAILING_TASKS:
         threshold = randoms[env] + RANDOM_STDS * stds[env]
         cells = []
@@ -443,8 +517,9 @@ def claim_c(records: Records, randoms: dict[str, float], stds: dict[str, float])
             low = high = float("nan")
             if len(ends) >= MIN_SEEDS_FOR_CI:
                 low, high, _ = interval(ends)
-                below.append(high < threshold)
-                above.append(low > threshold)
+                found.append(edge_label(Estimate((ends.mean(), low, high), "mean", (ends[:, None],)),
+                                        f"the mean final return of {agent} on {env}"))
+                thresholds.append(threshold)
             cells.append(f"{agent} {with_ci(ends.mean(), low, high, 1)}")
         lines.append(f"- {env}: fails below {threshold:.1f} (random {randoms[env]:.1f} + {RANDOM_STDS} × "
                      f"{stds[env]:.1f}); mean final return [95% CI]: " + "; ".join(cells))
@@ -452,10 +527,11 @@ def claim_c(records: Records, randoms: dict[str, float], stds: dict[str, float])
     if table:  # how an agent fails: as wide as it started, or narrow about a costly mean; living long or falling
         lines += ["", f"Where each stands at {STEPS // 1000}k, as in the table of where each policy stands below: its "
                   "entropy, its buffer's best and how many steps its episodes last in the last 10%.", "", *table]
-    answer = pending(records, plot.FIGURES["3"], FAILING_TASKS)
-    if not answer:
-        answer = "yes" if all(below) else "no" if any(above) else "unclear"
-    return Answer(answer, lines)
+    def rule(cis: list) -> str:
+        below = [high < threshold for (_, _, high), threshold in zip(cis, thresholds)]
+        return ("yes" if all(below) else "no" if any(low > threshold for (_, low, _), threshold in zip(cis, thresholds))
+                else "unclear")
+    return by_rule(rule, found, pending(records, plot.FIGURES["3"], FAILING_TASKS), lines, thresholds)
 
 
 def at_or_above(found: list[tuple[float, float, float]]) -> str:
@@ -467,14 +543,19 @@ def at_or_above(found: list[tuple[float, float, float]]) -> str:
 
 def claim_d(records: Records) -> Answer:
     found, table = improvement_table(records, ORDER_TASKS, ["ee_first_exp"], ["ee_interval"])
-    order = pending(records, EE_AGENTS, ORDER_TASKS) or at_or_above(found)
-    answer = "no" if order == "no" else order if order.startswith("pending") else "unclear"
-    return Answer(answer, table, {"second_part": order})
+    waiting = pending(records, EE_AGENTS, ORDER_TASKS)
+    if waiting:
+        return Answer(waiting, table, {"second_part": waiting})
+    orders, lines = seed_answers(at_or_above, found)  # the second part's; the first cannot be seen at 1M
+    order, edge = read(orders, lines)
+    answers = ["no" if each == "no" else "unclear" for each in orders]
+    return Answer(read(answers, lines)[0], [*table, *([""] + edge if edge else [])], {"second_part": order},
+                  tuple(answers))
 
 
 def ablation_claim_a(records: Records) -> Answer:
     found, table = improvement_table(records, MAIN_TASKS, ABLATIONS[:-1], ABLATIONS[1:])
-    return Answer(pending(records, ABLATIONS, MAIN_TASKS) or above_half(found), table)
+    return by_rule(above_half, found, pending(records, ABLATIONS, MAIN_TASKS), table)
 
 
 def direct_claim_c(records: Records) -> Answer:
@@ -492,17 +573,16 @@ def direct_claim_c(records: Records) -> Answer:
         out_of_order.append(sum(means[j] > means[i] for i, j in pairs))
         lines.append(f"- {env}: mean final return {cells}; pairs of betas with the larger beta's mean above: "
                      f"{out_of_order[-1]} of {len(pairs)}")
-    answer = pending(records, DIRECT, MAIN_TASKS)
-    if not answer:
-        ends_apart = above_half(found)
-        answer = ("yes" if ends_apart == "yes" and max(out_of_order) <= MAX_PAIRS_OUT_OF_ORDER else
-                  "no" if ends_apart == "no" else "unclear")
-    return Answer(answer, [*lines, "", *table])
+    def rule(cis: list) -> str:
+        ends_apart = above_half(cis)
+        return ("yes" if ends_apart == "yes" and max(out_of_order) <= MAX_PAIRS_OUT_OF_ORDER else
+                "no" if ends_apart == "no" else "unclear")
+    return by_rule(rule, found, pending(records, DIRECT, MAIN_TASKS), [*lines, "", *table])
 
 
 def direct_claim_d(records: Records) -> Answer:
     found, table = improvement_table(records, MAIN_TASKS, ["ee_first_exp"], DIRECT)
-    return Answer(pending(records, ["ee_first_exp"] + DIRECT, MAIN_TASKS) or above_half(found), table)
+    return by_rule(above_half, found, pending(records, ["ee_first_exp"] + DIRECT, MAIN_TASKS), table)
 
 
 def over_main_tasks(records: Records, agent: str, baseline: str, at: int | None = None) -> tuple[float, float, float]:
@@ -511,20 +591,22 @@ def over_main_tasks(records: Records, agent: str, baseline: str, at: int | None 
     `at`, of their returns at that step (finals). Every seed of both must be in."""
     # Tasks in plot.py's (sorted) order: the same resamples as its aggregate's, so the page shows one CI for this P.
     x, y = (np.array([finals(records, env, who, at) for env in sorted(MAIN_TASKS)]).T for who in (agent, baseline))
-    return probability_with_ci(x, y)
+    return edge_label(probability_with_ci(x, y), f"P({agent} > {baseline}) over the three tasks")
 
 
 def versus_answer(records: Records, agent: str, baseline: str, at: int | None = None) -> Answer:
     """A question of ours (ee_adaptive's; ee_imitate_only's), against one baseline: over_main_tasks' P(agent >
     baseline) and its CI (with `at`, at that step)."""
-    answer = pending(records, [agent, baseline], MAIN_TASKS)
-    lines = []
-    if not answer:
-        estimate, low, high = over_main_tasks(records, agent, baseline, at)
-        answer = "beats it" if low > 0.5 else "falls short of it" if high < 0.5 else "level: no difference shown"
-        lines.append(f"- P({agent} > {baseline}) over the three tasks: {with_ci(estimate, low, high, 2)} "
-                     f"(3 tasks × 5 vs 5 seeds)")
-    return Answer(answer, lines)
+    waiting = pending(records, [agent, baseline], MAIN_TASKS)
+    if waiting:
+        return Answer(waiting, [])
+    together = over_main_tasks(records, agent, baseline, at)
+    def rule(cis: list) -> str:
+        (_, low, high), = cis
+        return "beats it" if low > 0.5 else "falls short of it" if high < 0.5 else "level: no difference shown"
+    return by_rule(rule, [together], waiting,
+                   [f"- P({agent} > {baseline}) over the three tasks: {with_ci(*together, 2)} (3 tasks × 5 vs 5 "
+                    "seeds)"])
 
 
 def window_return(record: dict, start: int, end: int) -> float:
@@ -682,8 +764,8 @@ def claims(records: Records, randoms: dict[str, float], stds: dict[str, float]) 
              "until every run the claim needs (its agents × tasks × seeds 1-5) is in, though its evidence shows what "
              "is in. P(A > B) is the probability of improvement on the task: the chance that a seed of A ends above "
              "a seed of B (ties half), with its 95% stratified-bootstrap CI (rliable, 2,000 resamples) where each "
-             "has 5 seeds. Where an answer differs from the paper, [docs/discussion.md](discussion.md) (written by "
-             "hand, not made here) says what the runs show and what could explain it.")
+             f"has 5 seeds. {EDGE_TEXT} Where an answer differs from the paper, [docs/discussion.md](discussion.md) "
+             "(written by hand, not made here) says what the runs show and what could explain it.")
     page = Page(records, randoms, stds)
     return [*claim_section("Claims (paper Sec. 5.2)", intro, SEC_5_2, page), "", *imitation_time(records), "",
             *claim_section("Claims of Figs. 4 and 5 (paper Secs. 5.3-5.4)",
@@ -939,12 +1021,11 @@ def first_exp_at_or_above_3m(records: Records) -> Answer:
     found, table = improvement_table(records, MAIN_TASKS, ["ee_first_exp"], ["ee_interval"])
     if any(cell_records(records, SWIMMER, agent) for agent in EE_AGENTS):
         table += improvement_table(records, [SWIMMER], ["ee_first_exp"], ["ee_interval"])[1][2:]
-    answer, lines = pending(records, EE_AGENTS, MAIN_TASKS), []
-    if not answer:
-        answer = at_or_above(found)
+    waiting, lines = pending(records, EE_AGENTS, MAIN_TASKS), []
+    if not waiting:
         together = with_ci(*over_main_tasks(records, "ee_first_exp", "ee_interval"), 2)
         lines = [f"- P(ee_first_exp > ee_interval) over the three tasks: {together} (3 tasks × 5 vs 5 seeds)", ""]
-    return Answer(answer, [*lines, *table])
+    return by_rule(at_or_above, found, waiting, [*lines, *table])
 
 
 def imitation_holds(records: Records, records_1m: Records, agent: str, baseline: str, page_1m: str) -> Answer:
@@ -956,16 +1037,44 @@ def imitation_holds(records: Records, records_1m: Records, agent: str, baseline:
              (f"The 1M grid ([{page_1m}]({page_1m}#imitation-from-the-first-step-ees-reward-or-its-staged-start-ours)"
               ", its final returns)", versus_answer(records_1m, agent, baseline))]
     (at_3m, *_), _, (in_1m, *_) = (said for _, said in asked)
-    answer = (at_3m if at_3m.startswith("pending") else
-              f"pending (the 1M grid: {in_1m.removeprefix('pending (')}" if in_1m.startswith("pending") else
-              "holds" if at_3m == in_1m else "changes")
-    lines = [f"- {label}: **{said}**" + (f"; {evidence[0][2:]}" if evidence else "")
-             for label, (said, evidence, _) in asked]
+    lines = []
+    for label, (said, evidence, _, _) in asked:  # each answer, its P, and where it is at the edge, why
+        lines += [f"- {label}: **{said}**" + (f"; {evidence[0][2:]}" if evidence else ""),
+                  *(f"  {line}" for line in evidence[2:])]
+    if at_3m.startswith("pending"):
+        answer = at_3m
+    elif in_1m.startswith("pending"):
+        answer = f"pending (the 1M grid: {in_1m.removeprefix('pending (')}"
+    else:  # seed by seed: the 3M answer under a bootstrap seed against the 1M grid's under the same seed
+        answer, edge = read(["holds" if now == then else "changes" for now, then in zip(asked[0][1].by_seed,
+                                                                                       asked[2][1].by_seed)], [])
+        if edge:  # an answer above is at its rule's edge: the finding is, under the seeds that put it either way
+            lines += ["- At the rule's edge: under each bootstrap seed the finding holds where the 3M answer is the 1M "
+                      "grid's under that seed, and changes where it is not.", *edge]
+        lines += grids_differ(records, records_1m, [agent, baseline])
     if not at_3m.startswith("pending"):
         lines += ["", f"| task | P({agent} > {baseline}) at 3M | at 1M within these runs |", "|---|---|---|"]
         lines += [f"| {env} | {with_ci(*improvement(records, env, agent, baseline), 2)} | "
                   f"{with_ci(*improvement(records, env, agent, baseline, at=STEPS), 2)} |" for env in MAIN_TASKS]
     return Answer(answer, lines)
+
+
+PROVENANCE = ["cpu", "python", "torch", "numpy", "gymnasium", "mujoco", "envpool"]  # what a record says made it
+
+
+def grids_differ(records: Records, records_1m: Records, agents: list[str]) -> list[str]:
+    """A line naming what else, by their records (provenance and --env-backend), the 3M runs of these agents on the
+    main tasks differ in from the 1M grid's, beside the learning-rate schedule question 4's rule names."""
+    def made(store: Records) -> dict[str, set[str]]:
+        group = [record for env in MAIN_TASKS for agent in agents for record in cell_records(store, env, agent)]
+        said = {key: {str(record["provenance"].get(key, "not recorded")) for record in group} for key in PROVENANCE}
+        return {"env backend": {record["flags"].get("env_backend", "gymnasium") for record in group}, **said}
+    then, now = made(records_1m), made(records)
+    apart = [f"{key} {', '.join(sorted(then[key]))} against {', '.join(sorted(now[key]))}" for key in now
+             if then[key] != now[key]]
+    return [f"- Besides the learning-rate schedule, the 1M grid's runs of {and_list(agents)} on the three tasks and "
+            f"these differ, by their records, in: {'; '.join(apart)}. Where the answer at 1M within these runs is not "
+            "the 1M grid's, any of them may have moved it."] if apart else []
 
 
 def figure_3m(records: Records, out: Path, random_path: Path) -> list[str]:
@@ -1013,8 +1122,9 @@ def page_3m(store: Path, records: Records, left_out: int, out: Path, page_1m: st
              "and is `pending (k of n runs)` until every run it needs (its agents × Hopper, Walker2d and HalfCheetah "
              "× seeds 1-5) is in, though its evidence shows what is in. P(A > B) is the probability of improvement, "
              f"as on [{page_1m}]({page_1m}): the chance that a seed of A ends above a seed of B on the task (ties "
-             "half), with its 95% stratified-bootstrap CI (rliable, 2,000 resamples) where each has 5 seeds. What "
-             "the longer runs change in the 1M answers: [discussion.md](discussion.md#at-3m-steps), written by hand.")
+             f"half), with its 95% stratified-bootstrap CI (rliable, 2,000 resamples) where each has 5 seeds. "
+             f"{EDGE_TEXT} What the longer runs change in the 1M answers: [discussion.md](discussion.md#at-3m-steps), "
+             "written by hand.")
     lines += ["", *claim_section("Questions at 3M steps", intro, QUESTIONS_3M,
                                  Page(records, records_1m=records_1m, page_1m=page_1m))]
     return lines + figure_3m(records, out, random_path)

@@ -685,3 +685,52 @@ def test_the_3m_plan_runs_the_3m_grid_once_claim_d_first_swimmer_last_to_its_own
     assert {agent for _, agent in planned[:6]} == {"ee_interval", "ee_first_exp"}
     assert [agent for _, agent in planned[12:15]] == ["ppo"] * 3 and {env for env, _ in planned[15:]} == {"Swimmer-v5"}
     assert all(line.endswith(f" --total-timesteps {report.STEPS_3M} --env-backend envpool") for line in lines)
+
+
+@pytest.mark.parametrize("gasil_on_walker, answer", [
+    # 2 below ee_interval's seeds (1001-1005 against 999-1003): P 0.82, its lower bound 0.52 under seed 0, on both
+    # sides of 0.5 over the 20 seeds
+    (998.0, "at the rule's edge (yes, or unclear)"),
+    (120.0, "yes"),  # every EE seed above every GASIL seed: no bound near 0.5
+])
+def test_an_answer_whose_bound_crosses_its_threshold_with_the_bootstrap_seed_is_at_the_rules_edge(
+        store, gasil_on_walker, answer):
+    ends = np.arange(1.0, 6.0)
+    for env in report.MAIN_TASKS:
+        for agent, level in [("ppo", 100), ("ppo_rnd", 110), ("ee_interval", 1000), ("ee_first_exp", 1100)]:
+            write_cell(store, env, agent, level + ends)
+        write_cell(store, env, "ppo_gasil", (gasil_on_walker if env == "Walker2d-v5" else 120) + ends)
+    records, _ = report.load_records(store)
+    got = report.claim_a(records, report.BASELINES)
+    assert got.answer == answer
+    edge = [line for line in got.evidence if "edge" in line or line.startswith("- So the answer")]
+    if answer == "yes":
+        assert not edge and set(got.by_seed) == {"yes"}
+        return
+    assert "| Walker2d-v5 | ee_interval | 1.00 [1.00, 1.00] | 1.00 [1.00, 1.00] | 0.82 [0.52, 1.00] |" in got.evidence
+    assert edge[0].startswith("- At the rule's edge: the lower bound of the 95% CI of P(ee_interval > ppo_gasil) on "
+                              "Walker2d-v5, 0.520 as printed (bootstrap seed 0), is 0.480-0.520 over 20 bootstrap "
+                              "seeds of 2,000 resamples each, on both sides of the rule's 0.5.")
+    yes = got.by_seed.count("yes")
+    assert got.by_seed[0] == "yes" and 0 < yes < 20 and set(got.by_seed) == {"yes", "unclear"}
+    assert edge[1].startswith(f"- So the answer is **yes** under {yes} and **unclear** under {20 - yes} of the 20 "
+                              "seeds (yes under seed 0's, the intervals printed)")
+
+
+def test_question_4_is_at_the_rules_edge_where_the_1m_grids_answer_is(store):
+    # The 1M grid: ee_imitate_only level with ppo_gasil seed for seed on two tasks, above every seed on the third:
+    # P 0.67, its lower bound 0.49 under seed 0 (level) and above 0.5 under other seeds (beats it).
+    for env in report.MAIN_TASKS:
+        write_cell(store, env, "ppo_gasil", 1000.0 + np.arange(1.0, 6.0))
+        write_cell(store, env, "ee_imitate_only", (1005.0 if env == "HalfCheetah-v5" else 1000.0) + np.arange(1.0, 6.0))
+        write_cell_3m(store, env, "ppo_gasil", 1000.0)
+        write_cell_3m(store, env, "ee_imitate_only", 1000.0)  # at 3M: the same as GASIL, level under every seed
+    page = report.Page(records_3m(store), records_1m=report.load_records(store)[0], page_1m="results.md")
+    got, _, evidence = answered(report.QUESTIONS_3M, "4 ppo_gasil", page)
+    one_m = [line for line in evidence if line.startswith("- The 1M grid")][0]
+    assert ("**at the rule's edge (level: no difference shown, or beats it)**; P(ee_imitate_only > ppo_gasil) over "
+            "the three tasks: 0.67 [0.49, 0.83]") in one_m
+    assert got == "at the rule's edge (holds, or changes)"
+    assert any(line.startswith("  - At the rule's edge: the lower bound of the 95% CI of P(ee_imitate_only > "
+                               "ppo_gasil) over the three tasks, 0.493 as printed") for line in evidence)
+    assert any(line.startswith("- So the answer is **holds** under ") for line in evidence)

@@ -31,3 +31,36 @@ def test_probability_of_improvement_is_rliables_ties_half():
     x, y = generator.integers(0, 4, size=(5, 3)).astype(float), generator.integers(0, 4, size=(7, 3)).astype(float)
     assert stats.probability_of_improvement(x, y)[0] == pytest.approx(metrics.probability_of_improvement(x, y))
     assert stats.probability_of_improvement(np.ones((2, 1)), np.ones((3, 1)))[0] == 0.5
+
+
+def test_resampled_draws_bootstrap_cis_own_resamples_under_each_seed():
+    # The edge check redraws a bound under other seeds, vectorised: under a seed it must give rliable's own interval.
+    from rliable import library as rly
+
+    generator = np.random.default_rng(1)
+    x, y = generator.normal(size=(5, 3)), generator.normal(size=(5, 3)) + 0.3
+    finals = generator.normal(size=(5, 1))
+    assert np.percentile(stats.resampled("probability_of_improvement", x, y, seed=0), [2.5, 97.5]) == \
+        pytest.approx(stats.bootstrap_ci(stats.probability_of_improvement, x, y), abs=1e-12)  # float rounding apart
+    assert np.percentile(stats.resampled("mean", finals, seed=0), [2.5, 97.5]) == \
+        pytest.approx(stats.bootstrap_ci(lambda scores: np.array([scores.mean()]), finals), abs=1e-12)
+    outside = np.random.get_state()
+    np.random.seed(7)
+    _, ci = rly.get_interval_estimates({"s": (x, y)}, stats.probability_of_improvement, reps=stats.RESAMPLES)
+    np.random.set_state(outside)
+    assert stats.redrawn_bounds("probability_of_improvement", x, y, seeds=range(7, 8))[0] == \
+        pytest.approx(ci["s"][:, 0], abs=1e-12)
+    assert (np.random.get_state()[1] == outside[1]).all()  # the caller's generator is left as it was
+
+
+@pytest.mark.parametrize("below, side, crosses", [
+    (50, "low", True),  # 2.5% of the resamples at or below the threshold: the lower bound is at it
+    (30, "low", True),  # 1.5%: within 5 binomial sds (0.0175 of the share) of 2.5%
+    (0, "low", False),  # none: the lower bound stays above under any seed
+    (400, "low", False),  # 20%: it stays below
+    (1950, "high", True),  # 97.5% below the threshold: the upper bound is at it
+    (2000, "high", False),  # all below: it stays below
+])
+def test_a_bound_may_cross_its_threshold_only_within_its_bootstraps_noise(below, side, crosses):
+    values = np.r_[np.full(below, 0.4), np.full(2000 - below, 0.6)]
+    assert stats.may_cross(values, side, 0.5) is crosses
