@@ -81,3 +81,102 @@ def test_the_readme_is_short_and_its_quick_start_holds_the_commands_ci_runs():
         'python3 -m venv .venv && .venv/bin/pip install -e ".[test]" && .venv/bin/python ee_ppo.py --env Hopper-v5 '
         "--schedule first_exp",
         ".venv/bin/python -m pytest -q"]
+
+
+# ======== A comparison on a hand-written page names the table or rule it comes from ==========================
+HAND_WRITTEN = [REPO / "README.md", REPO / "docs" / "discussion.md"]
+# Pages whose tables and rules the hand-written ones quote: made by a command (report.py, same_learning.py, ...).
+SOURCES = {"results.md", "results_3m.md", "speed.md", "parity.md"}
+# Words that set one agent, grid or number against another.
+COMPARISON = re.compile(r"\b(?:above|below|beats?|beaten|level|clearly|higher|highest|lower|lowest|ahead|"
+                        r"outperforms?|better|worse|catch(?:es)? up|pulls? away|leads?|exceeds?|falls? short|"
+                        r"narrower|wider|(?<!rather )(?<!other )than)\b", re.IGNORECASE)
+POINTER = re.compile(r"\b(?:above|below)\b(?=\s*[),.;:|])")  # "(below)", "as above)": where to read, not a result
+# A record's figure: an estimate with its spread, "1279.1 ± 304.8" or "0.32 [0.00, 0.68]".
+NUMBER = r"[+-]?\d[\d,]*\.\d+"
+ESTIMATE = re.compile(rf"({NUMBER})\s*(?:±\s*({NUMBER})|\[({NUMBER}),\s*({NUMBER})\])")
+
+
+def blocks(text: str) -> list[tuple[str, str]]:
+    """A page's paragraphs, list items and table rows outside code blocks, each as (its text, the paragraph that
+    leads into it: for a list item or table row, the paragraph just before its list or table where that ends with
+    ':', else nothing)."""
+    made, current, lead, fenced = [], [], "", False
+    item = re.compile(r"\s*(?:[-*] |\d+\. |\|)")
+
+    def close():
+        nonlocal lead
+        if current:
+            text = " ".join(current)
+            if item.match(current[0]):
+                made.append((text, lead))
+            else:
+                made.append((text, ""))
+                lead = text if text.endswith(":") else ""
+            current.clear()
+    for line in text.splitlines():
+        if line.startswith("```"):
+            close()
+            fenced = not fenced
+        elif fenced:
+            continue
+        elif not line.strip() or line.startswith("#"):
+            close()
+            lead = "" if line.startswith("#") else lead
+        else:
+            if item.match(line):
+                close()
+            current.append(line.strip())
+            if line.startswith("|"):
+                close()
+    close()
+    return made
+
+
+def unsourced(text: str, folder) -> list[str]:
+    """Each block of a hand-written page's text that compares results but links no heading of a results page, or
+    quotes a record's figure that the pages it links (its own links and its lead-in's) do not hold."""
+    problems = []
+    for block, lead in blocks(text):
+        if not COMPARISON.search(POINTER.sub("", block)):
+            continue
+        linked = [(folder / target).resolve() for target, anchor in LINK.findall(block + " " + lead)
+                  if anchor and (target.split("/")[-1] in SOURCES or "/results/" in f"/{target}")]
+        if not linked:
+            problems.append(f"links no results table or rule: {block[:100]}")
+            continue
+        if "`python scripts/" in block:  # its figures come with the command that prints them
+            continue
+        held = " ".join(path.read_text(encoding="utf-8") for path in set(linked) if path.exists()).replace("−", "-")
+        for estimate in ESTIMATE.finditer(block.replace("−", "-")):
+            missing = [n for n in estimate.groups() if n and n.lstrip("+-") not in held]
+            if missing:
+                problems.append(f"quotes {estimate[0]!r}, not on the pages it links: {block[:100]}")
+    return problems
+
+
+@pytest.mark.parametrize("page", HAND_WRITTEN, ids=lambda page: page.name)
+def test_every_comparison_on_a_hand_written_page_names_the_table_or_rule_it_comes_from(page):
+    problems = unsourced(page.read_text(encoding="utf-8"), page.parent)
+    assert not problems, f"{page.name}:\n" + "\n".join(problems)
+
+
+def test_the_comparison_check_flags_an_unlinked_claim_and_a_figure_its_page_does_not_hold():
+    docs = REPO / "docs"
+    table = "[Fig. 3's table](results.md#fig-3-the-five-agents-on-the-six-tasks)"
+    assert unsourced("EE is above GASIL on Hopper.", docs)[0].startswith("links no results table or rule")
+    assert unsourced(f"EE is above GASIL on Hopper, 2394.1 ± 499.8 against 899.3 ± 185.5 ({table}).", docs) == []
+    assert unsourced(f"EE is above GASIL on Hopper, 2394.1 ± 499.8 against 899.3 ± 185.6 ({table}).", docs)[0] \
+        .startswith("quotes '899.3 ± 185.6'")
+    assert unsourced("EE is above GASIL ([results.md](results.md)).", docs)  # a page, no heading: not its table
+    assert unsourced("The rule is stated below.", docs) == [] and unsourced("Fig. 4 (below) asks it.", docs) == []
+    listed = f"Final returns ({table}):\n- Hopper: EE above GASIL, 2394.1 ± 499.8 against 899.3 ± 185.5."
+    assert unsourced(listed, docs) == []  # a list item reads by its lead-in's link
+    assert unsourced(listed + "\n\nThen another paragraph.\n- Walker2d: EE below GASIL.", docs)  # not a later list's
+
+
+@pytest.mark.parametrize("page", ["results.md", "results_3m.md"])
+def test_every_answer_on_a_results_page_stands_under_its_rule(page):
+    for section in (REPO / "docs" / page).read_text(encoding="utf-8").split("\n### ")[1:]:
+        if "\nAnswer: **" in section:
+            assert "\nRule: " in section.split("\n## ")[0], section[:80]
