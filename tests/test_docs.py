@@ -2,6 +2,7 @@
 
 import ast
 import re
+import subprocess
 
 import pytest
 
@@ -76,11 +77,28 @@ def test_the_readme_is_short_and_its_quick_start_holds_the_commands_ci_runs():
     lines = (REPO / "README.md").read_text(encoding="utf-8").splitlines()
     assert len(lines) <= 150
     start = lines.index("## Quick start")
-    block = lines[start:lines.index("```", lines.index("```bash", start) + 1)]  # what .ci/run reads
-    assert [line for line in block if line.startswith(("python3 -m venv", ".venv/bin/python -m pytest"))] == [
-        'python3 -m venv .venv && .venv/bin/pip install -e ".[test]" && .venv/bin/python ee_ppo.py --env Hopper-v5 '
-        "--schedule first_exp",
-        ".venv/bin/python -m pytest -q"]
+    section = lines[start:next(i for i, line in enumerate(lines) if i > start and line.startswith("## "))]
+    commands = [line for line in section if line.startswith(("python3 -m venv", ".venv/bin/python"))]
+    cpu_torch = "python3 -m venv .venv && .venv/bin/pip install torch --index-url https://download.pytorch.org/whl/cpu"
+    install = 'python3 -m venv .venv && .venv/bin/pip install -e ".[test]"'
+    short_run = ".venv/bin/python ee_ppo.py --env Hopper-v5 --schedule first_exp --total-timesteps 20480"
+    tests = ".venv/bin/python -m pytest -q"
+    # The optional CPU-torch line comes before the install it changes; then the short run, then the tests.
+    assert commands == [cpu_torch, install, short_run, tests]
+    assert "`.venv/bin/python ee_ppo.py --env Hopper-v5 --schedule first_exp`" in " ".join(section)  # the full run
+    # CI runs the install a user gets by default, not the CPU-torch line, and the tests.
+    printed = subprocess.run([str(REPO / ".ci" / "run"), "--print"], capture_output=True, text=True, check=True)
+    assert printed.stdout.splitlines() == [install, tests]
+
+
+def test_ci_stops_where_the_quick_start_lost_its_install(tmp_path):
+    (tmp_path / ".ci").mkdir()
+    (tmp_path / ".ci" / "run").write_text((REPO / ".ci" / "run").read_text())
+    (tmp_path / ".ci" / "run").chmod(0o755)
+    (tmp_path / "README.md").write_text("## Quick start\n\n```bash\npython3 -m venv .venv && .venv/bin/pip install "
+                                        "torch\n.venv/bin/python -m pytest -q\n```\n")
+    made = subprocess.run([str(tmp_path / ".ci" / "run"), "--print"], capture_output=True, text=True)
+    assert made.returncode == 1 and "lost its install or test command" in made.stderr
 
 
 # ======== A comparison on a hand-written page names the table or rule it comes from ==========================
