@@ -150,7 +150,7 @@ def test_each_seed_writes_its_own_run_directory_with_its_own_seed(tmp_path, monk
     assert evaluated.returncode == 0 and "(ppo, Hopper-v5, step 1024), 2 deterministic episodes" in evaluated.stdout
 
 
-def test_a_killed_pair_of_seeds_resumes_from_either_seeds_directory(tmp_path, monkeypatch):
+def test_a_killed_pair_of_seeds_resumes_from_either_seeds_directory(tmp_path):
     total, batch = 6144, 512
     flags = SHORT + ["--save-every", "1", "--num-seeds", "2", "--total-timesteps", str(total), "--runs-dir", str(tmp_path)]
     process = subprocess.Popen([sys.executable, str(REPO / "ppo.py"), *flags], cwd=tmp_path,
@@ -168,18 +168,17 @@ def test_a_killed_pair_of_seeds_resumes_from_either_seeds_directory(tmp_path, mo
     saved = {seed: checkpoint_of(tmp_path, seed)["global_step"] for seed in (1, 2)}
     assert saved[1] == saved[2] and 3 * batch <= saved[1] < total, "killed part-way, both seeds at one step"
 
-    resumed = run_cli("ppo", ["--resume", str(run_dir_of(tmp_path, 2))], tmp_path)
+    killed = {seed: read_scalars(run_dir_of(tmp_path, seed)) for seed in (1, 2)}  # some of it after the checkpoint
+
+    resumed = run_cli("ppo", ["--resume", str(run_dir_of(tmp_path, 2)), "--eval-episodes", "0"], tmp_path)
     assert resumed.returncode == 0, resumed.stderr
     assert f"at step {saved[1]}" in resumed.stdout
-    uninterrupted = tmp_path / "uninterrupted"
-    run("ppo", flags[:-2] + ["--runs-dir", str(uninterrupted)], uninterrupted, monkeypatch)
     for seed in (1, 2):
         assert checkpoint_of(tmp_path, seed)["global_step"] == total
         scalars = read_scalars(run_dir_of(tmp_path, seed))
-        assert [step for step, _ in scalars["charts/SPS"]] == list(range(batch, total + 1, batch))
-        reference = read_scalars(run_dir_of(uninterrupted, seed))["charts/episodic_return"]
-        before = [r for r in scalars["charts/episodic_return"] if r[0] <= saved[1]]
-        assert before == [r for r in reference if r[0] <= saved[1]]
+        assert [step for step, _ in scalars["charts/SPS"]] == list(range(batch, total + 1, batch))  # none twice
+        for tag, logged in killed[seed].items():  # up to its checkpoint, what the killed process logged, as it was
+            assert [r for r in scalars[tag] if r[0] <= saved[1]] == [r for r in logged if r[0] <= saved[1]], tag
 
 
 def test_a_kill_between_the_renames_of_one_save_is_completed_on_resume(tmp_path, monkeypatch, capsys):
