@@ -101,10 +101,10 @@ class TwoWriters(ValueError):
     """A run directory written by two processes at once, or evaluated twice: not one run's numbers."""
 
 
-def check_one_writer(run_dir: Path, eval_episodes: int | None) -> None:
+def check_one_writer(run_dir: Path) -> None:
     """Raise TwoWriters unless the run directory is one uninterrupted lineage: each process that wrote it (a start,
     then each resume) writes an event file of its own, so the files' spans of wall time must follow one another
-    without overlap, and the evaluation after training must be one writer's, with the episodes its flags ask for.
+    without overlap, and the evaluation after training must be one writer's.
     The agent scripts lock a run directory to one writer (hold_run_dirs); this catches a directory that two
     writers shared all the same (made before the lock, or by hand)."""
     spans, evaluations = [], {}
@@ -121,9 +121,9 @@ def check_one_writer(run_dir: Path, eval_episodes: int | None) -> None:
     for (_, end, earlier), (start, _, later) in zip(spans, spans[1:]):
         if start < end:
             raise TwoWriters(f"{run_dir}: two writers at once ({earlier} and {later} overlap in time)")
-    if len(evaluations) > 1 or eval_episodes is not None and sum(evaluations.values()) not in (0, eval_episodes):
-        raise TwoWriters(f"{run_dir}: its evaluation is {sum(evaluations.values())} episodes from {len(evaluations)} "
-                         f"writers, where its flags ask for {eval_episodes} from one")
+    if len(evaluations) > 1:  # (its count may differ from the flags': --eval-episodes may change on --resume)
+        raise TwoWriters(f"{run_dir}: its evaluation comes from {len(evaluations)} writers ({', '.join(evaluations)}), "
+                         "where one run has one")
 
 
 def record(run_dir: Path, bin_size: int) -> dict | None:
@@ -144,7 +144,7 @@ def record(run_dir: Path, bin_size: int) -> dict | None:
     sps = events.Scalars("charts/SPS")
     if sps[-1].step != last_step:
         return None  # unfinished
-    check_one_writer(run_dir, flags.get("eval_episodes"))
+    check_one_writer(run_dir)
     curves, final, episodes, success = {}, None, 0, {}
     for name, tag in CURVES.items():
         if tag in scalars:

@@ -121,13 +121,14 @@ seed_lock() { echo "${1%.done}.lock"; }  # marker path -> lock path
 holder_of() { local text; text="$(sed 's/ *$//' "$1" 2> /dev/null)"; echo "${text:-a sweep that is starting}"; }
 
 # Whether another live sweep or array task holds a seed (its marker path); "holder" says who. A probe takes the
-# lock for an instant, so a run starting at that instant waits a second for it (hold_seeds).
+# lock for an instant, so a run starting at that instant waits a second for it (hold_seeds); a probe waits a second
+# too, for a holder that was killed a moment ago and is still being torn down (its lock goes with its last byte).
 seed_held() {
     local lock fd
     lock="$(seed_lock "$1")"
     [[ -e "$lock" ]] || return 1
     exec {fd}<> "$lock"
-    if flock -n "$fd"; then exec {fd}>&-; return 1; fi
+    if flock -w 1 "$fd"; then exec {fd}>&-; return 1; fi
     holder="$(holder_of "$lock")"; exec {fd}>&-
 }
 

@@ -93,8 +93,7 @@ def test_a_run_directory_two_writers_shared_gets_no_record(tmp_path):
     errors = [line for line in made.stderr.splitlines() if line.startswith("error: ")]  # TensorBoard warns too
     assert len(errors) == 2 and all(line.endswith(": no record made") for line in errors), made.stderr
     assert "Hopper-v5__ppo__2__1700000000: two writers at once (events.out.tfevents." in errors[0]
-    assert ("Hopper-v5__ppo__3__1700000000: its evaluation is 4 episodes from 2 writers, where its flags ask for 2 "
-            "from one") in errors[1]
+    assert "Hopper-v5__ppo__3__1700000000: its evaluation comes from 2 writers (events.out.tfevents." in errors[1]
     assert sorted(path.name for path in (records / "Hopper-v5" / "ppo").iterdir()) == ["seed1.json"]  # the lineage
 
 
