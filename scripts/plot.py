@@ -139,11 +139,11 @@ def exploring_spans(steps: np.ndarray, nu: np.ndarray) -> Spans:
 Run = tuple[int, np.ndarray, np.ndarray, Switches, Spans, float]
 
 
-def record_run(record: dict) -> Run:
-    """A compact record as a run (without a nu curve, it has no stage switches)."""
+def record_run(record: dict, curve: str = "episodic_return", final: str = "final_return") -> Run:
+    """A compact record as a run of one of its curves and its final value (by default its return; the sparse tasks'
+    "success_rate" and "final_success_rate" too); without a nu curve, it has no stage switches."""
     nu = record_curve(record, "nu")
-    return (record["seed"], *record_curve(record, "episodic_return"), stage_switches(*nu), exploring_spans(*nu),
-            record["final_return"])
+    return (record["seed"], *record_curve(record, curve), stage_switches(*nu), exploring_spans(*nu), record[final])
 
 
 def load_runs(folders: list[Path]) -> dict[tuple[str, str], list[Run]]:
@@ -333,32 +333,26 @@ def agent_colours(agents: list[str]) -> dict[str, str]:
     return {agent: COLOURS[agent] if agent in COLOURS else next(spare) for agent in agents}
 
 
-def write_plot(every_run: dict, agents: list[str], out: Path, points: int, title: str, reference: str,
-               random_path: Path, baselines: list[str], leave_out_unscaled: bool = False,
-               envs: list[str] | None = None) -> list[str]:
-    """Draws the agents' runs among every_run ((env, agent) -> runs; the reference agent's too, when it is not
-    plotted) and writes OUT.png, OUT.csv, OUT.md and, with an aggregate, OUT_aggregate.csv (across_tasks says
-    what leave_out_unscaled does); returns OUT.md's lines. The panels and the table's rows go in the order of
-    envs, where given (then any other env with runs, by name), else by name."""
-    runs = {key: value for key, value in every_run.items() if key[1] in agents}
-    found = sorted({env for env, _ in runs})
-    envs = [env for env in envs or [] if env in found] + [env for env in found if env not in (envs or [])]
-    # Before anything is written: bad input to the normalisation ends the program here.
-    aggregate, aggregate_lines = across_tasks(every_run, agents, reference, random_path, baselines, leave_out_unscaled)
+Panel = tuple[str, str | None, dict[str, list[Run]]]  # its title, y label (None: none) and each agent's runs
 
+
+def draw_panels(panels: list[Panel], agents: list[str], out: Path, points: int, title: str) -> tuple[list, list]:
+    """Draws OUT.png, three panels a row, each its agents' mean over seeds with a band of one std and their
+    exploration stages shaded (or their switches ticked), one legend below them all, the title above; returns the
+    table's rows (each panel's agents' final values) and the stage-switch lines, a panel's title naming them."""
     colours = agent_colours(agents)
-    columns = min(COLUMNS, len(envs))
-    panel_rows = -(-len(envs) // columns)
+    columns = min(COLUMNS, len(panels))
+    panel_rows = -(-len(panels) // columns)
     with plt.rc_context({"font.size": 12, "axes.titlesize": 14, "legend.fontsize": 12.5}):
         figure, axes = plt.subplots(panel_rows, columns, figsize=(4.0 * columns, 3.2 * panel_rows), squeeze=False)
         rows, switch_lines = [], []
-        for i, (ax, env) in enumerate(zip(axes.flat, envs)):
+        for i, (ax, (env, ylabel, by_agent)) in enumerate(zip(axes.flat, panels)):
             stages = []  # (agent, colour, spans) of the agents whose seeds explore over the same steps
             max_step = 0
             for agent in agents:
-                if (env, agent) not in runs:
+                if agent not in by_agent:
                     continue
-                group = sorted(runs[(env, agent)], key=lambda run: run[0])
+                group = sorted(by_agent[agent], key=lambda run: run[0])
                 edges = np.linspace(0, min(steps.max() for _, steps, *_ in group), points + 1)
                 curves = np.array([binned_curve(steps, returns, edges) for _, steps, returns, *_ in group])
                 centres = (edges[:-1] + edges[1:]) / 2
@@ -385,14 +379,14 @@ def write_plot(every_run: dict, agents: list[str], out: Path, points: int, title
             ax.xaxis.set_major_locator(MaxNLocator(5, steps=[1, 2, 2.5, 5, 10]))
             ax.set_xlim(0, max(ax.get_xlim()[1], max_step))
             ax.grid(alpha=0.3, linewidth=0.5)
-            if i % columns == 0:
-                ax.set_ylabel("episodic return")
-            if i + columns >= len(envs):  # the last panel of its column
+            if ylabel:
+                ax.set_ylabel(ylabel)
+            if i + columns >= len(panels):  # the last panel of its column
                 ax.set_xlabel("environment steps")
-        for ax in axes.flat[len(envs):]:
+        for ax in axes.flat[len(panels):]:
             ax.set_visible(False)
         handles = {}  # one legend for every panel: each agent's line, then its stages
-        for ax in axes.flat[:len(envs)]:
+        for ax in axes.flat[:len(panels)]:
             for handle, label in zip(*ax.get_legend_handles_labels()):
                 handles.setdefault(label, handle)
         # Two rows of legend below the panels: the agents' lines, then the marks of their stages.
@@ -420,6 +414,26 @@ def write_plot(every_run: dict, agents: list[str], out: Path, points: int, title
         out.parent.mkdir(parents=True, exist_ok=True)
         figure.savefig(out.with_suffix(".png"), dpi=110)
         plt.close(figure)  # a caller drawing several figures keeps one open at a time
+
+    return rows, switch_lines
+
+
+def write_plot(every_run: dict, agents: list[str], out: Path, points: int, title: str, reference: str,
+               random_path: Path, baselines: list[str], leave_out_unscaled: bool = False,
+               envs: list[str] | None = None) -> list[str]:
+    """Draws the agents' runs among every_run ((env, agent) -> runs; the reference agent's too, when it is not
+    plotted) and writes OUT.png, OUT.csv, OUT.md and, with an aggregate, OUT_aggregate.csv (across_tasks says
+    what leave_out_unscaled does); returns OUT.md's lines. The panels and the table's rows go in the order of
+    envs, where given (then any other env with runs, by name), else by name."""
+    runs = {key: value for key, value in every_run.items() if key[1] in agents}
+    found = sorted({env for env, _ in runs})
+    envs = [env for env in envs or [] if env in found] + [env for env in found if env not in (envs or [])]
+    # Before anything is written: bad input to the normalisation ends the program here.
+    aggregate, aggregate_lines = across_tasks(every_run, agents, reference, random_path, baselines, leave_out_unscaled)
+    columns = min(COLUMNS, len(envs))
+    panels = [(env, "episodic return" if i % columns == 0 else None,
+               {agent: runs[(env, agent)] for agent in agents if (env, agent) in runs}) for i, env in enumerate(envs)]
+    rows, switch_lines = draw_panels(panels, agents, out, points, title)
 
     write_csv(out.with_suffix(".csv"), rows)
     lines = ["| env | agent | seeds | final return, mean ± std (ddof 1) | per seed | interval |", "|---|---|---|---|---|---|"]
