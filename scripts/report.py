@@ -63,6 +63,13 @@ answered by the rule stated beside it. Its records never enter the 1M page, nor 
 for one line of the last question, which quotes the 1M grid's answer beside the 3M one, labelled so. A page of
 its own rather than a part of results.md: the two grids' provenance, progress and answers then cannot be read
 as one, and the 1M page stays as it was but for the line linking the 3M one.
+
+The exploration grid (EE on sparse-reward tasks ppo.py cannot solve: 3 tasks x 7 agents x seeds 1-5, 2,000,000
+steps; scripts/campaign_explore.plan) is a grid of data, scripts/grid_explore.py: its tasks, agents, seeds, steps,
+store (STORE/explore) and its questions, each with its rule's text, committed before its first run. Its page,
+OUT_explore.md (docs/results_explore.md), is drawn from that data by page_explore: provenance, progress, the terms
+the rules share, each question's rule and answer (EXPLORE_ANSWERS: how each rule reads the records, by the
+question's id), and a figure per task (return and success rate; results/explore_{task}.png).
 """
 
 import argparse
@@ -77,8 +84,11 @@ from typing import Callable, NamedTuple
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+import grid_explore  # noqa: E402  the exploration grid, as data: its tasks, agents, questions and rules
 import plot  # noqa: E402
 from records import final_start, final_steps, record_paths  # noqa: E402
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from wrappers import file_safe_id  # noqa: E402
 from stats import (MIN_SEEDS_FOR_CI, RESAMPLES, Estimate, interval, may_cross, probability_with_ci,  # noqa: E402
                    redrawn_bounds, resampled, welch)
 
@@ -186,8 +196,8 @@ RULE_VALUES = {"EQUIVALENCE_MARGIN": EQUIVALENCE_MARGIN, "RANDOM_STDS": RANDOM_S
 
 
 def and_list(names: list[str]) -> str:
-    """'a, b and c'."""
-    return f"{', '.join(names[:-1])} and {names[-1]}"
+    """'a, b and c' ('a' alone)."""
+    return f"{', '.join(names[:-1])} and {names[-1]}" if len(names) > 1 else names[0]
 
 
 AT_OR_ABOVE = ("no if any task's P(ee_first_exp > ee_interval) has a 95% CI below 0.5; yes if none does and every "
@@ -282,8 +292,9 @@ def holds_at_3m(agent: str, baseline: str) -> Claim:
 QUESTIONS_3M = [  # the 3M page
     Claim("1", "1. (d), first part, at 3M steps: EE_interval drops in its later exploration stages and climbs after "
           "each",
-          "for each seed of ee_interval and each exploration stage after its first (from the run's own --period and "
-          "--duty; at ee_ppo.py's defaults, 1M and 0.25, the stages 1M-1.25M and 2M-2.25M), its return in a window "
+          "for each seed of ee_interval and each exploration stage after its first (the steps its record's nu curve "
+          "spends mostly exploring, as the figure shades them; at ee_ppo.py's --period 1M and --duty 0.25, the "
+          "stages 1M-1.25M and 2M-2.25M), its return in a window "
           "of steps is the mean of its record's 10k-step bins there, each bin the mean return of the episodes that "
           "end in it. The seed drops in the stage if its return over the stage's last {WINDOW} steps is below its "
           "return over the {WINDOW} steps before the stage starts, and climbs after it if its return over the "
@@ -965,13 +976,14 @@ def grid_section(records: Records, name: str, grid: Grid, out: Path, random_path
 
 # ======== The 3M-step grid's page: its five questions, its figure ========================================
 def later_stages(record: dict) -> list[tuple[int, int, int]]:
-    """An interval run's exploration stages after its first, from its own --period and --duty, as (start, end,
-    following): following is the next stage's start, or after the last stage the run's end (its last bin's)."""
-    period = record["flags"]["period"]
-    explore = round(record["flags"]["duty"] * period)
+    """An interval run's exploration stages after its first, as (start, end, following), read from its record's nu
+    curve as the figures shade them (plot.exploring_spans): the stages its NuSchedule logged, so that the square
+    wave is computed in one place, ee_ppo.py. following is the next stage's start, or after the last stage the run's
+    end (its last bin's); a stage the run's end cuts short is none."""
+    spans = plot.exploring_spans(*plot.record_curve(record, "nu"))
     run_end = record["bin_steps"] * len(record["curves"]["episodic_return"])
-    return [(start, start + explore, min(start + period, run_end)) for start in range(period, run_end, period)
-            if start + explore < run_end]
+    return [(start, end, following) for (start, end), following in zip(spans[1:], [s for s, _ in spans[2:]] + [run_end])
+            if end < run_end]
 
 
 def interval_drops(records: Records) -> Answer:
@@ -1130,6 +1142,189 @@ def page_3m(store: Path, records: Records, left_out: int, out: Path, page_1m: st
     return lines + figure_3m(records, out, random_path)
 
 
+# ======== A grid drawn from its data: the exploration grid's page (scripts/grid_explore.py) ================
+# Its tasks, agents, seeds, steps, questions and rules' texts are scripts/grid_explore.py's, committed before its
+# first run; what is here is how each question's rule reads the records (EXPLORE_ANSWERS, by the question's id),
+# and the page that every such grid gets: provenance, progress, its terms, each question's rule and answer, and a
+# figure per task. The questions but Q1 compare agents pair by pair on each task (P(A > B) with its CI, as the
+# other pages), answer each task by the rule, then the grid from the tasks' answers (PerTask).
+EXPLORE = Grid("The exploration grid: EE on sparse-reward tasks ppo.py cannot solve", grid_explore.AGENTS,
+               grid_explore.TASKS, grid_explore.BASELINES)
+POINTS_EXPLORE = grid_explore.STEPS // 20_000  # step bins per curve: 20k steps each, as the other figures'
+
+
+class PerTask(NamedTuple):
+    """A question answered task by task: on each task P(agent > baseline) for each agent and baseline (improvement_table's
+    order: by agent, then baseline) and `on_task` of them; then `over_tasks` of the tasks' answers (task -> answer)."""
+    agents: list[str]
+    baselines: list[str]
+    on_task: Callable[[list], str]
+    over_tasks: Callable[[dict[str, str]], str]
+
+
+def reading(chance: tuple[float, float, float]) -> str:
+    """A P(A > B)'s reading by the grid's terms: above 0.5 (A beats B), below (B beats A), or neither."""
+    return "above" if chance[1] > 0.5 else "below" if chance[2] < 0.5 else "neither"
+
+
+def beats_every_baseline(cis: list) -> str:
+    """Q2 on a task: yes if a schedule's P over each baseline is above 0.5, no if each schedule is below on one."""
+    per_schedule = [[reading(ci) for ci in cis[i:i + len(BASELINES)]] for i in range(0, len(cis), len(BASELINES))]
+    return ("yes" if any(all(r == "above" for r in rs) for rs in per_schedule) else
+            "no" if all("below" in rs for rs in per_schedule) else "unclear")
+
+
+def yes_no_unclear(cis: list) -> str:
+    """One P on a task: yes above 0.5, no below, else unclear (Q4 and Q5)."""
+    return {"above": "yes", "below": "no", "neither": "unclear"}[reading(cis[0])]
+
+
+def yes_on_one_task(answers: dict[str, str]) -> str:
+    """Q2 and Q4 over the tasks: yes if yes on at least one, no if no on every one, else unclear."""
+    said = list(answers.values())
+    return "yes" if "yes" in said else "no" if all(a == "no" for a in said) else "unclear"
+
+
+def yes_and_no_apart(answers: dict[str, str]) -> str:
+    """Q5 over the tasks: yes if yes on one and no on none, no if no on one and yes on none, else unclear."""
+    said = set(answers.values())
+    return "yes" if "yes" in said and "no" not in said else "no" if "no" in said and "yes" not in said else "unclear"
+
+
+def tasks_of_each(answers: dict[str, str]) -> str:
+    """Q3 over the tasks: the tasks where the finding holds and those where it stops holding."""
+    return "; ".join(f"{verdict} on {and_list(tasks)}" for verdict in ("holds", "stops holding")
+                     if (tasks := [task for task, said in answers.items() if said == verdict]))
+
+
+
+
+def per_task_answer(records: Records, question: PerTask) -> Answer:
+    """A PerTask question's answer: each task's (pending while its runs are not all in, at its rule's edge where the
+    bootstrap's noise decides it), then the grid's from them under each bootstrap seed, and the table of P."""
+    lines, table, by_seed = [], [], {}
+    for env in EXPLORE.tasks:
+        found, rows = improvement_table(records, [env], question.agents, question.baselines)
+        said = by_rule(question.on_task, found, pending(records, question.agents + question.baselines, [env]), [])
+        lines += [f"- {env}: **{said.answer}**", *(f"  {line}" for line in said.evidence)]
+        table = (table or rows[:2]) + rows[2:]  # the header once, then each task's rows
+        if said.by_seed:
+            by_seed[env] = said.by_seed
+    waiting = pending(records, question.agents + question.baselines, EXPLORE.tasks)
+    if waiting:
+        return Answer(waiting, [*lines, "", *table])
+    answer, _ = read([question.over_tasks({env: by_seed[env][seed] for env in EXPLORE.tasks})
+                      for seed in range(len(EDGE_SEEDS))], [])
+    return Answer(answer, [*lines, "", *table])
+
+
+def success_rates(records: Records, env: str, agent: str) -> np.ndarray:
+    """The final success rates of an agent's seeds on a task, in seed order (nan for a record without one)."""
+    return np.array([record.get("final_success_rate", np.nan) for record in cell_records(records, env, agent)])
+
+
+def solvers(records: Records, randoms: dict) -> Answer:
+    """Q1: on each task, each agent's seeds that find the reward and that solve the task, and what the agent does by
+    the rule; the random and stand-still policies' figures beside them."""
+    find, solve, enough = (grid_explore.RULE_VALUES[name] for name in ("FIND_RATE", "SOLVE_RETURN", "SOLVING_SEEDS"))
+    answers, lines = [], []
+    for env in EXPLORE.tasks:
+        lines += ["", f"{env}:", "", "| agent | seeds | final return, mean ± std | final success rate, mean ± std | "
+                  "seeds that find the reward | seeds that solve it | the agent |", "|---|---|---|---|---|---|---|"]
+        said = {}
+        for agent in EXPLORE.agents:
+            ends, rates = finals(records, env, agent), success_rates(records, env, agent)
+            if not len(ends):
+                lines.append(f"| {agent} | 0 | — | — | — | — | no runs |")
+                continue
+            found, solved = int((rates >= find).sum()), int((ends >= solve).sum())
+            said[agent] = ("solves it" if solved >= enough else "fails to find the reward" if not found else
+                           "does not solve it")
+            lines.append(f"| {agent} | {len(ends)} | {mean_std(ends, 1)} | {mean_std(rates, 2)} | {found} | {solved} | "
+                         + (said[agent] if len(ends) == len(SEEDS) else f"{len(ends)} of {len(SEEDS)} seeds in") + " |")
+        for name, figures in (("random policy", randoms[env]), ("stand-still policy", randoms[env].get("zero"))):
+            lines.append(f"| {name} | — | " + (f"{figures['return']:.1f} ± {figures['std']:.1f} ({figures['episodes']} "
+                                                f"episodes) | {figures['success_rate']:.2f} | — | — | — |"
+                                                if figures else "not stored | — | — | — | — |"))
+        waiting = pending(records, EXPLORE.agents, [env])
+        solving, missing = ([agent for agent, verdict in said.items() if verdict == wanted]
+                            for wanted in ("solves it", "fails to find the reward"))
+        answers.append(f"{env}: " + (waiting or ("solved by " + (and_list(solving) if solving else "none"))
+                                     + (f", the reward not found by {and_list(missing)}" if missing else "")))
+    return Answer("; ".join(answers), lines[1:])
+
+
+EXPLORE_ANSWERS: dict[str, PerTask | Callable] = {  # by the question's id
+    "Q1": solvers,
+    "Q2": PerTask(EE_AGENTS, BASELINES, beats_every_baseline, yes_on_one_task),
+    "Q3": PerTask(["ee_imitate_only"], EE_AGENTS,
+                  lambda cis: "stops holding" if "below" in map(reading, cis) else "holds", tasks_of_each),
+    "Q4": PerTask(["ee_interval"], ["ee_first_exp"], yes_no_unclear, yes_on_one_task),
+    "Q5": PerTask(["ee_first_exp"], ["ee_random_exp"], yes_no_unclear, yes_and_no_apart),
+}
+
+
+def terms() -> list[str]:
+    """The terms the grid's rules share, as scripts/grid_explore.py's docstring words them (committed with them)."""
+    text = grid_explore.__doc__.split("Terms the rules share")[1]
+    return ["Terms the rules share" + text.rstrip()]
+
+
+def explore_figures(records: Records, out: Path) -> list[str]:
+    """A figure per task, drawn into out.parent/results/explore_{task}.png: return and success rate beside each
+    other, each agent's mean and one std over its seeds, the exploration stages of the EE agents shaded where all
+    their seeds explore over the same steps (read from the runs' nu: ee_ppo.py's NuSchedule, the square wave's one
+    place)."""
+    lines = ["", "## A figure per task: return and success rate", ""]
+    for env in EXPLORE.tasks:
+        by_agent = {agent: cell_records(records, env, agent) for agent in EXPLORE.agents}
+        done, total = runs_done(records, EXPLORE.agents, [env])
+        lines += [f"### {env}", ""]
+        if not done:
+            lines += ["No runs yet.", ""]
+            continue
+        panels = [(label, label, {agent: [plot.record_run(r, curve, final) for r in group]
+                                              for agent, group in by_agent.items() if group})
+                  for label, curve, final in (("episodic return", "episodic_return", "final_return"),
+                                              ("success rate", "success_rate", "final_success_rate"))]
+        name = f"explore_{file_safe_id(env)}"
+        title = (f"{env}: {done} of {total} runs (seeds 1-5, {grid_explore.STEPS // 1_000_000}M steps, episodic "
+                 "reward); mean and one std over the seeds")
+        _, switches = plot.draw_panels(panels, EXPLORE.agents, out.parent / "results" / name, POINTS_EXPLORE, title)
+        prefix = "- episodic return "  # draw_panels names a switch by its panel's title: each agent's once here
+        switches = [line.replace(prefix, "- ") for line in switches if line.startswith(prefix)]
+        lines += [f"![{env}](results/{name}.png)", "",
+                  *(["Stage switches (explore -> imitate ↓, imitate -> explore ↑; where nu crosses 0.5, to 10k "
+                     "steps), the stages shaded where all of an agent's seeds share them:", *switches, ""]
+                    if switches else [])]
+    return lines
+
+
+def page_explore(store: Path, records: Records, left_out: int, out: Path, page_1m: str, randoms: dict,
+                 command: str) -> list[str]:
+    """The exploration grid's page from its records (read from store; left_out: the others there), every part drawn
+    from scripts/grid_explore.py's data."""
+    lines = [f"# Results: {EXPLORE.title}", "",
+             f"Made by `{command}`, which writes [{page_1m}]({page_1m}) (the 1M grids) and this page beside it, from "
+             f"the compact records (scripts/records.py) under `{store}`: {len(records)} of the grid below (seeds "
+             f"{SEEDS[0]}-{SEEDS[-1]}, {grid_explore.STEPS:,} steps, episodic reward; scripts/campaign_explore.plan), "
+             f"and {left_out} others left out. Its tasks, agents, questions and rules are scripts/grid_explore.py's, "
+             "committed before the grid's first run; its plan, scripts/campaign_explore.plan, says how it was priced "
+             "and why it steps Gymnasium's environments.", ""]
+    lines += (provenance(records) if records else ["- No records yet."]) + started_over(store)
+    lines += ["", "## Progress", "", *progress(records, EXPLORE), "", "## Questions", "", *terms(),
+              "", f"Each answer follows its rule from the records above; it is `pending (k of n runs)` until every run "
+              f"it needs is in, though its evidence shows what is in. {EDGE_TEXT} What these tasks change in the "
+              "story: [discussion.md](discussion.md#where-exploration-is-the-problem), written by hand."]
+    for question in grid_explore.QUESTIONS:
+        answer = EXPLORE_ANSWERS[question["id"]]
+        answer, evidence, *_ = (per_task_answer(records, answer) if isinstance(answer, PerTask) else
+                                answer(records, randoms))
+        lines += ["", f"### {question['id']}. {question['heading']}", "", f"Answer: **{answer}**.", "",
+                  "Rule: " + question["rule"].format(**grid_explore.RULE_VALUES), "", *evidence]
+    return lines + explore_figures(records, out)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("store", type=Path, help="the results store, e.g. results/")
@@ -1143,17 +1338,22 @@ def main() -> None:
     tasks = sorted({env for grid in GRIDS.values() for env in grid.tasks})
     # Before anything is written: a missing random-policy return ends the program here.
     randoms, stds = (plot.random_returns(args.random_returns, tasks, key) for key in ("return", "std"))
+    plot.random_returns(args.random_returns, EXPLORE.tasks)  # each task's entry, or the line that says how to make it
+    randoms_explore = {env: json.loads(args.random_returns.read_text())[env] for env in EXPLORE.tasks}
     records, left_out = load_records(args.store)
     records_3m, left_out_3m = load_records(args.store / STORE_3M, GRIDS_3M, STEPS_3M)
     command = shlex.join(["python", "scripts/report.py", *sys.argv[1:]])
     out_3m = args.out.with_name(f"{args.out.stem}_3m{args.out.suffix}")  # the 3M grid's page, beside this one
+    out_explore = args.out.with_name(f"{args.out.stem}_explore{args.out.suffix}")  # the exploration grid's
     lines = ["# Results: the paper's Figs. 3-5, adaptive nu and imitation from the first step", "",
              f"Made by `{command}` from the compact records (scripts/records.py) under `{args.store}`: "
              f"{len(records)} of the grids below (seeds 1-5, {STEPS:,} steps, episodic reward), and {left_out} others "
              "left out (other agents, tasks, seeds or run lengths; records in a sub-folder, such as parity/, are "
              "another study's and not read).", "",
              f"The 3M-step grid, its records under `{args.store / STORE_3M}`, has its own page made by the same "
-             f"command: [{out_3m.name}]({out_3m.name}).", ""]
+             f"command: [{out_3m.name}]({out_3m.name}). So has the exploration grid (sparse-reward tasks, "
+             f"{grid_explore.STEPS // 1_000_000}M steps), its records under `{args.store / grid_explore.STORE}`: "
+             f"[{out_explore.name}]({out_explore.name}).", ""]
     lines += (provenance(records) if records else ["- No records yet."]) + started_over(args.store)
     lines += ["", "## Progress", "", "Each grid counts the runs it shares with Fig. 3's (ee_first_exp, ee_interval and "
               "ppo_gasil on Hopper, Walker2d and HalfCheetah), which are run once.", ""]
@@ -1169,6 +1369,13 @@ def main() -> None:
                        records, command)
     out_3m.write_text("\n".join(lines_3m) + "\n", encoding="utf-8")
     print(f"wrote {out_3m}: {len(records_3m)} runs of the 3M grid, {left_out_3m} other records left out")
+    store_explore = args.store / grid_explore.STORE
+    records_explore, left_out_explore = load_records(store_explore, {"explore": EXPLORE}, grid_explore.STEPS)
+    lines_explore = page_explore(store_explore, records_explore, left_out_explore, out_explore, args.out.name,
+                                 randoms_explore, command)
+    out_explore.write_text("\n".join(lines_explore) + "\n", encoding="utf-8")
+    print(f"wrote {out_explore}: {len(records_explore)} runs of the exploration grid, {left_out_explore} other "
+          "records left out")
 
 
 if __name__ == "__main__":

@@ -68,12 +68,13 @@ def assert_clear_error(script: str, flags: list[str], fragment: str, runs_dir: P
 
 def write_record(folder: Path, env: str, agent: str, seed: int, final: float, nu: list | None = None,
                  steps: int = 100_000, provenance: dict | None = None, resumes: list | None = (),
-                 curve: list | None = None) -> None:
+                 curve: list | None = None, success: float | None = None) -> None:
     """A compact record as scripts/records.py writes it: the steps in 10 bins, ending at the final return, or with
     curve, its episodic-return bins (steps / len(curve) steps each); with nu (as many bins), an EE agent's; an
     ee_ppo.py agent's flags hold its --explore-steps, --period and --duty defaults (300k, 1M, 0.25); provenance by
     default a clean tree at commit 000...; resumes by default none, and None for a record made before records.py
-    noted them (no key)."""
+    noted them (no key); with success, a sparse task's: its success-rate curve, rising as the return does, ends at
+    this final success rate."""
     path = folder / file_safe_id(env) / agent / f"seed{seed}.json"
     path.parent.mkdir(parents=True, exist_ok=True)
     flags = {"exp_name": agent, "seed": seed, "env": env, "episodic": True, "total_timesteps": steps,
@@ -83,8 +84,10 @@ def write_record(folder: Path, env: str, agent: str, seed: int, final: float, nu
     curve = curve or [None] + [final / 2] * 4 + [final] * 5
     path.write_text(json.dumps({
         "agent": agent, "env": env, "seed": seed, "flags": flags, "bin_steps": steps // len(curve),
-        "curves": {"episodic_return": curve, **({"nu": nu} if nu else {})},
-        "final_return": final,
+        "curves": {"episodic_return": curve, **({"nu": nu} if nu else {}),
+                   **({"success_rate": [None if v is None else success * v / final if final else success
+                                        for v in curve]} if success is not None else {})},
+        "final_return": final, **({"final_success_rate": success} if success is not None else {}),
         "final_episodes": 40, "steps": steps, "wall_time_s": 60.0, "sps": 1666,
         "provenance": provenance or {"commit": "0" * 40, "dirty": False},
         **({} if resumes is None else {"resumes": list(resumes)}),

@@ -104,7 +104,7 @@ def test_ci_stops_where_the_quick_start_lost_its_install(tmp_path):
 # ======== A comparison on a hand-written page names the table or rule it comes from ==========================
 HAND_WRITTEN = [REPO / "README.md", REPO / "docs" / "discussion.md"]
 # Pages whose tables and rules the hand-written ones quote: made by a command (report.py, same_learning.py, ...).
-SOURCES = {"results.md", "results_3m.md", "speed.md", "parity.md"}
+SOURCES = {"results.md", "results_3m.md", "results_explore.md", "speed.md", "parity.md"}
 # Words that set one agent, grid or number against another.
 COMPARISON = re.compile(r"\b(?:above|below|beats?|beaten|level|clearly|higher|highest|lower|lowest|ahead|"
                         r"outperforms?|better|worse|catch(?:es)? up|pulls? away|leads?|exceeds?|falls? short|"
@@ -193,7 +193,7 @@ def test_the_comparison_check_flags_an_unlinked_claim_and_a_figure_its_page_does
     assert unsourced(listed + "\n\nThen another paragraph.\n- Walker2d: EE below GASIL.", docs)  # not a later list's
 
 
-@pytest.mark.parametrize("page", ["results.md", "results_3m.md"])
+@pytest.mark.parametrize("page", ["results.md", "results_3m.md", "results_explore.md"])
 def test_every_answer_on_a_results_page_stands_under_its_rule(page):
     for section in (REPO / "docs" / page).read_text(encoding="utf-8").split("\n### ")[1:]:
         if "\nAnswer: **" in section:

@@ -10,6 +10,7 @@ import pytest
 from conftest import REPO, sweep, write_record
 
 sys.path.insert(0, str(REPO / "scripts"))
+import grid_explore  # noqa: E402
 import plot  # noqa: E402
 import report  # noqa: E402
 
@@ -19,11 +20,17 @@ RANDOM = {"Hopper-v5": (18.0, 22.0), "Walker2d-v5": (2.0, 7.0), "HalfCheetah-v5"
 MACHINE = {"commit": "abcdef0123456789" + "0" * 24, "dirty": False, "cpu": "Test CPU A"}
 
 
+# The exploration grid's tasks: the random policy's figures, and the stand-still policy's on two of them.
+SPARSE_RANDOM = {task: {"return": 0.5 * i, "std": 4.0, "episodes": 100, "success_rate": 0.01 * i,
+                        **({"zero": {"return": 9.0, "std": 1.5, "episodes": 100, "success_rate": 0.2}} if i else {})}
+                 for i, task in enumerate(grid_explore.TASKS)}
+
+
 @pytest.fixture
 def store(tmp_path):
     (tmp_path / "results").mkdir()
     (tmp_path / "random_returns.json").write_text(json.dumps(
-        {env: {"return": value, "std": std} for env, (value, std) in RANDOM.items()}))
+        {**{env: {"return": value, "std": std} for env, (value, std) in RANDOM.items()}, **SPARSE_RANDOM}))
     return tmp_path / "results"
 
 
@@ -317,18 +324,23 @@ def test_claim_c_shows_how_each_agent_fails_where_its_policy_stands_at_1m(store)
     assert "| Humanoid-v5 |" not in claim(doc, "c")  # no runs there: no rows
 
 
+def claim_a_store(store, gasil_on_walker):
+    """Claim (a)'s cells on the main tasks, seeds 1-5 a spread of one: both EE agents above ppo and ppo_rnd, and
+    ppo_gasil at 120 but on Walker2d, where it is at gasil_on_walker; the records, loaded."""
+    for env in report.MAIN_TASKS:
+        for agent, level in [("ppo", 100), ("ppo_rnd", 110), ("ee_interval", 1000), ("ee_first_exp", 1100)]:
+            write_cell(store, env, agent, level + np.arange(1.0, 6.0))
+        write_cell(store, env, "ppo_gasil", (gasil_on_walker if env == "Walker2d-v5" else 120) + np.arange(1.0, 6.0))
+    return report.load_records(store)[0]
+
+
 @pytest.mark.parametrize("gasil_on_walker, answer", [
     (120.0, "yes"),  # every EE seed above every baseline seed
     (2000.0, "no"),  # GASIL above both EE agents on Walker2d: P(EE > GASIL) = 0
     (1000.0, "unclear"),  # GASIL level with ee_interval on Walker2d: P(ee_interval > GASIL) = 0.5
 ])
 def test_claim_a_is_yes_no_or_unclear_by_its_rule(store, gasil_on_walker, answer):
-    ends = np.arange(1.0, 6.0)
-    for env in report.MAIN_TASKS:
-        for agent, level in [("ppo", 100), ("ppo_rnd", 110), ("ee_interval", 1000), ("ee_first_exp", 1100)]:
-            write_cell(store, env, agent, level + ends)
-        write_cell(store, env, "ppo_gasil", (gasil_on_walker if env == "Walker2d-v5" else 120) + ends)
-    records, _ = report.load_records(store)
+    records = claim_a_store(store, gasil_on_walker)
     assert answered(report.SEC_5_2, "a", report.Page(records))[0] == answer
 
 
@@ -483,6 +495,9 @@ def test_records_of_several_commits_say_what_changed_in_the_agent_code_between_t
 
 # ======== The 3M-step grid (results/3m, its own page) ===================================================
 LATER_STAGES = [(1_000_000, 1_250_000), (2_000_000, 2_250_000)]  # ee_interval's, at ee_ppo.py's defaults
+# ee_interval's nu over its 3M steps' 300 bins: 1 in each exploration stage, as NuSchedule logs it
+INTERVAL_NU = [float(any(start < end <= stop for start, stop in [(0, 250_000), *LATER_STAGES]))
+               for end in 10_000 * np.arange(1, 301)]
 
 
 def curve_3m(level: float, seed: int, spans: dict | None = None) -> list[float]:
@@ -494,11 +509,13 @@ def curve_3m(level: float, seed: int, spans: dict | None = None) -> list[float]:
     return curve.tolist()
 
 
-def write_cell_3m(store, env, agent, level, spans=None, seeds=report.SEEDS, nu=None):
-    """An agent's 3M-step records on a task in the 3M grid's store, ending at level + seed (nu: 300 bins)."""
+def write_cell_3m(store, env, agent, level, spans=None, seeds=report.SEEDS):
+    """An agent's 3M-step records on a task in the 3M grid's store, ending at level + seed (ee_interval's with its
+    nu)."""
     for seed in seeds:
         write_record(store / report.STORE_3M, env, agent, seed, level + seed, steps=report.STEPS_3M,
-                     provenance=MACHINE, curve=curve_3m(level, seed, spans), nu=nu)
+                     provenance=MACHINE, curve=curve_3m(level, seed, spans),
+                     nu=INTERVAL_NU if agent == "ee_interval" else None)
 
 
 def records_3m(store):
@@ -638,12 +655,11 @@ def test_the_3m_records_stay_on_their_own_page_and_the_1m_records_on_theirs(stor
     assert made.returncode == 0, made.stderr
     alone = page(store.parent / "docs" / "results.md")
     stages = {stage: DOWN for stage in [(0, 250_000), *LATER_STAGES]}
-    exploring = [float(any(start < end <= stop for start, stop in stages)) for end in 10_000 * np.arange(1, 301)]
     for env in report.MAIN_TASKS:
         for agent, level in [("ppo", 10.0), ("ppo_gasil", 1200.0), ("ee_interval", 3000.0), ("ee_first_exp", 3100.0),
                              ("ee_imitate_only", 30.0)]:
             interval = agent == "ee_interval"
-            write_cell_3m(store, env, agent, level, stages if interval else None, nu=exploring if interval else None)
+            write_cell_3m(store, env, agent, level, stages if interval else None)
     # A 3M run in the 1M store, and a 1M run in the 3M store, each of a cell of the other's grid: both left out.
     write_record(store, "Swimmer-v5", "ppo", 1, 1.0, steps=report.STEPS_3M)
     write_record(store / report.STORE_3M, "Swimmer-v5", "ppo", 1, 1.0, steps=report.STEPS)
@@ -695,12 +711,7 @@ def test_the_3m_plan_runs_the_3m_grid_once_claim_d_first_swimmer_last_to_its_own
 ])
 def test_an_answer_whose_bound_crosses_its_threshold_with_the_bootstrap_seed_is_at_the_rules_edge(
         store, gasil_on_walker, answer):
-    ends = np.arange(1.0, 6.0)
-    for env in report.MAIN_TASKS:
-        for agent, level in [("ppo", 100), ("ppo_rnd", 110), ("ee_interval", 1000), ("ee_first_exp", 1100)]:
-            write_cell(store, env, agent, level + ends)
-        write_cell(store, env, "ppo_gasil", (gasil_on_walker if env == "Walker2d-v5" else 120) + ends)
-    records, _ = report.load_records(store)
+    records = claim_a_store(store, gasil_on_walker)
     got = report.claim_a(records, report.BASELINES)
     assert got.answer == answer
     edge = [line for line in got.evidence if "edge" in line or line.startswith("- So the answer")]
@@ -734,3 +745,114 @@ def test_question_4_is_at_the_rules_edge_where_the_1m_grids_answer_is(store):
     assert any(line.startswith("  - At the rule's edge: the lower bound of the 95% CI of P(ee_imitate_only > "
                                "ppo_gasil) over the three tasks, 0.493 as printed") for line in evidence)
     assert any(line.startswith("- So the answer is **holds** under ") for line in evidence)
+
+
+# ======== The exploration grid's page: scripts/grid_explore.py's questions, answered by their rules ==========
+CARTPOLE, PENDULUM, CHEETAH = grid_explore.TASKS
+
+
+def write_explore(store, levels=None, missing=()):
+    """The exploration grid's records, every (task, agent) cell at level 10 + seeds 1-5's spread of one, but where
+    levels maps it to another level or to its 5 seeds' (final return, final success rate); missing: (task, agent,
+    seed)s left out. A seed's success rate is its return over 1,000, unless levels gives it. The records, loaded."""
+    for task in grid_explore.TASKS:
+        for agent in grid_explore.AGENTS:
+            level = (levels or {}).get((task, agent), 10.0)
+            seeds = level if isinstance(level, list) else [(level + seed, (level + seed) / 1000) for seed in report.SEEDS]
+            for seed, (final, success) in zip(report.SEEDS, seeds):
+                if (task, agent, seed) not in missing:
+                    write_record(store / grid_explore.STORE, task, agent, seed, final, steps=grid_explore.STEPS,
+                                 provenance=MACHINE, success=success)
+    return report.load_records(store / grid_explore.STORE, {"explore": report.EXPLORE}, grid_explore.STEPS)[0]
+
+
+def everywhere(agent, level):
+    return {(task, agent): level for task in grid_explore.TASKS}
+
+
+@pytest.mark.parametrize("question, levels, answer", [
+    ("Q2", {}, "unclear"),  # every cell level: no P away from 0.5
+    ("Q2", {(PENDULUM, "ee_first_exp"): 100.0}, "yes"),  # one schedule above all three baselines on one task
+    ("Q2", {(PENDULUM, "ee_first_exp"): 100.0, (PENDULUM, "ppo_gasil"): 200.0}, "unclear"),  # beaten by one there
+    ("Q2", everywhere("ppo_rnd", 100.0), "no"),  # RND above both schedules on every task
+    ("Q3", {}, f"holds on {CARTPOLE}, {PENDULUM} and {CHEETAH}"),
+    ("Q3", {(PENDULUM, "ee_interval"): 100.0},
+     f"holds on {CARTPOLE} and {CHEETAH}; stops holding on {PENDULUM}"),  # imitation short of one schedule
+    ("Q3", {(PENDULUM, "ee_imitate_only"): 100.0}, f"holds on {CARTPOLE}, {PENDULUM} and {CHEETAH}"),  # above both
+    ("Q4", {(CHEETAH, "ee_interval"): 100.0}, "yes"),
+    ("Q4", everywhere("ee_first_exp", 100.0), "no"),
+    ("Q4", {**everywhere("ee_first_exp", 100.0), (CARTPOLE, "ee_first_exp"): 10.0}, "unclear"),  # level on one
+    ("Q5", {(CARTPOLE, "ee_first_exp"): 100.0}, "yes"),
+    ("Q5", {(CARTPOLE, "ee_first_exp"): 100.0, (CHEETAH, "ee_random_exp"): 100.0}, "unclear"),  # yes and no
+    ("Q5", everywhere("ee_random_exp", 100.0), "no"),
+])
+def test_the_exploration_grids_comparisons_are_answered_by_their_rules(store, question, levels, answer):
+    got = report.per_task_answer(write_explore(store, levels), report.EXPLORE_ANSWERS[question])
+    assert got.answer == answer
+    assert len([line for line in got.evidence if line.startswith("- ")]) == 3  # each task's answer, then the table
+
+
+def test_each_task_answers_when_its_runs_are_in_and_the_grid_when_all_are(store):
+    records = write_explore(store, {(CARTPOLE, "ee_first_exp"): 100.0}, missing=[(CHEETAH, "ee_random_exp", 5)])
+    got = report.per_task_answer(records, report.EXPLORE_ANSWERS["Q5"])
+    assert got.answer == "pending (29 of 30 runs)"
+    assert got.evidence[:3] == [f"- {CARTPOLE}: **yes**", f"- {PENDULUM}: **unclear**",
+                                f"- {CHEETAH}: **pending (9 of 10 runs)**"]
+    assert f"| {CARTPOLE} | ee_first_exp | 1.00 [1.00, 1.00] |" in got.evidence
+    assert got.evidence[4:7] == ["| task | agent | P(> ee_random_exp) |", "|---|---|---|",
+                                 f"| {CARTPOLE} | ee_first_exp | 1.00 [1.00, 1.00] |"]
+    assert got.evidence[-1] == f"| {CHEETAH} | ee_first_exp | 0.60 (no CI: <5 seeds) |"  # 5 against ee_random_exp's 4
+    assert report.per_task_answer(records, report.EXPLORE_ANSWERS["Q2"]).answer == "yes"  # its cells are all in
+
+
+def test_question_1_counts_the_seeds_that_find_the_reward_and_solve_the_task_by_its_thresholds(store):
+    records = write_explore(store, {
+        (CARTPOLE, "ppo_rnd"): [(500.0, 0.9), (500.5, 0.9), (900.0, 1.0), (499.9, 0.9), (0.0, 0.0)],  # 3 solve
+        (CARTPOLE, "ee_first_exp"): [(499.9, 0.5), (400.0, 0.4), (0.0, 0.0), (0.0, 0.0), (0.0, 0.0)],  # 1 finds
+        (PENDULUM, "ppo"): [(800.0, 0.9)] * 2 + [(0.0, 0.0)] * 3},  # 2 of 5 solve: not the agent
+        missing=[(CHEETAH, "ppo", 1)])
+    got = report.solvers(records, SPARSE_RANDOM)
+    assert got.answer == (f"{CARTPOLE}: solved by ppo_rnd, the reward not found by "
+                          "ppo, ppo_gasil, ee_interval, ee_imitate_only and ee_random_exp; "
+                          f"{PENDULUM}: solved by none, the reward not found by ppo_rnd, ppo_gasil, ee_interval, "
+                          "ee_first_exp, ee_imitate_only and ee_random_exp; "
+                          f"{CHEETAH}: pending (34 of 35 runs)")
+    table = "\n".join(got.evidence)
+    assert "| ppo_rnd | 5 | 480.1 ± 319.4 | 0.74 ± 0.42 | 4 | 3 | solves it |" in table
+    assert "| ee_first_exp | 5 | 180.0 ± 249.0 | 0.18 ± 0.25 | 1 | 0 | does not solve it |" in table
+    assert "| ppo | 4 | 13.5 ± 1.3 | 0.01 ± 0.00 | 0 | 0 | 4 of 5 seeds in |" in table
+    assert "| stand-still policy | — | not stored | — | — | — | — |" in table.split(f"{PENDULUM}:")[0]  # cartpole's
+    assert "| stand-still policy | — | 9.0 ± 1.5 (100 episodes) | 0.20 | — | — | — |" in table.split(f"{PENDULUM}:")[1]
+    assert "| random policy | — | 1.0 ± 4.0 (100 episodes) | 0.02 | — | — | — |" in table.split(f"{CHEETAH}:")[1]
+
+
+def test_the_exploration_grids_page_prints_its_data_every_rule_and_a_figure_per_task(store):
+    write_explore(store, {(CARTPOLE, "ee_first_exp"): 100.0}, missing=[(CHEETAH, "ee_random_exp", 5)])
+    write_record(store / grid_explore.STORE, CARTPOLE, "ppo", 6, 1.0, steps=grid_explore.STEPS)  # not of the grid
+    (store / grid_explore.STORE / "started_over.json").write_text(json.dumps(
+        [{"env": CARTPOLE, "agent": "ppo", "seeds": [1, 2, 3, 4, 5], "lost_at_step": 102400, "commit": "86b0b77"}]))
+    made, _ = make_doc(store)
+    assert made.returncode == 0, made.stderr
+    doc = page(store.parent / "docs" / "results_explore.md")
+    assert f"under `{store / grid_explore.STORE}`: 104 of the grid below" in doc and "and 1 others left out" in doc
+    assert f"- **{report.EXPLORE.title}**: 104 of 105 runs; missing or short of seeds" in doc
+    assert f"  - {CHEETAH}: ee_random_exp: 1 2 3 4" in doc
+    assert f"- Started over from step 0: 5 runs. " in doc and f"{CARTPOLE} ppo seeds 1 2 3 4 5, the first run " \
+        "stopped at step 102,400 (at `86b0b77`)" in doc
+    assert "Terms the rules share (the project's, as on the MuJoCo pages):\n- a seed's final return" in doc
+    for question in grid_explore.QUESTIONS:  # each in the data's order, its rule with the data's values
+        section = doc.split(f"\n### {question['id']}. {question['heading']}\n")[1].split("\n### ")[0]
+        assert "Rule: " + question["rule"].format(**grid_explore.RULE_VALUES) in section
+    assert "final return >= 500" in doc and "{" not in doc.split("## Questions")[1].split("## A figure")[0]
+    assert doc.split("### Q4. ")[1].split("Answer: **")[1].startswith("unclear**.")  # no on cartpole, else unclear
+    assert doc.split("### Q5. ")[1].split("Answer: **")[1].startswith("pending (29 of 30 runs)**.")
+    for task in grid_explore.TASKS:
+        name = f"explore_{task.replace('/', '+')}"
+        assert f"![{task}](results/{name}.png)" in doc
+        assert (store.parent / "docs" / "results" / f"{name}.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_the_exploration_grids_data_names_what_the_page_answers():
+    assert [q["id"] for q in grid_explore.QUESTIONS] == sorted(report.EXPLORE_ANSWERS)  # a rule for each question
+    assert grid_explore.SEEDS == report.SEEDS and set(grid_explore.EE_AGENTS + grid_explore.BASELINES) <= set(
+        grid_explore.AGENTS)
