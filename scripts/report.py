@@ -1148,7 +1148,7 @@ def page_3m(store: Path, records: Records, left_out: int, out: Path, page_1m: st
 # and the page that every such grid gets: provenance, progress, its terms, each question's rule and answer, and a
 # figure per task. The questions but Q1 compare agents pair by pair on each task (P(A > B) with its CI, as the
 # other pages), answer each task by the rule, then the grid from the tasks' answers (PerTask).
-EXPLORE = Grid("The exploration grid: EE on sparse-reward tasks ppo.py cannot solve", grid_explore.AGENTS,
+EXPLORE = Grid("The exploration grid: EE and its baselines on three sparse-reward tasks", grid_explore.AGENTS,
                grid_explore.TASKS, grid_explore.BASELINES)
 POINTS_EXPLORE = grid_explore.STEPS // 20_000  # step bins per curve: 20k steps each, as the other figures'
 
@@ -1169,7 +1169,8 @@ def reading(chance: tuple[float, float, float]) -> str:
 
 def beats_every_baseline(cis: list) -> str:
     """Q2 on a task: yes if a schedule's P over each baseline is above 0.5, no if each schedule is below on one."""
-    per_schedule = [[reading(ci) for ci in cis[i:i + len(BASELINES)]] for i in range(0, len(cis), len(BASELINES))]
+    three = len(grid_explore.BASELINES)  # cis: each schedule's P over each baseline, schedule by schedule
+    per_schedule = [[reading(ci) for ci in cis[i:i + three]] for i in range(0, len(cis), three)]
     return ("yes" if any(all(r == "above" for r in rs) for rs in per_schedule) else
             "no" if all("below" in rs for rs in per_schedule) else "unclear")
 
@@ -1213,14 +1214,19 @@ def per_task_answer(records: Records, question: PerTask) -> Answer:
     waiting = pending(records, question.agents + question.baselines, EXPLORE.tasks)
     if waiting:
         return Answer(waiting, [*lines, "", *table])
-    answer, _ = read([question.over_tasks({env: by_seed[env][seed] for env in EXPLORE.tasks})
-                      for seed in range(len(EDGE_SEEDS))], [])
-    return Answer(answer, [*lines, "", *table])
+    answer, edge = read([question.over_tasks({env: by_seed[env][seed] for env in EXPLORE.tasks})
+                         for seed in range(len(EDGE_SEEDS))], [])  # edge: how many seeds give each reading
+    return Answer(answer, [*lines, *edge, "", *table])
 
 
 def success_rates(records: Records, env: str, agent: str) -> np.ndarray:
-    """The final success rates of an agent's seeds on a task, in seed order (nan for a record without one)."""
-    return np.array([record.get("final_success_rate", np.nan) for record in cell_records(records, env, agent)])
+    """The final success rates of an agent's seeds on a task, in seed order; a record without one (made before
+    records.py kept it) ends the program with a one-line error, rather than counting as a seed that never found it."""
+    group = cell_records(records, env, agent)
+    if missing := [record["seed"] for record in group if "final_success_rate" not in record]:
+        sys.exit(f"error: the records of {agent} on {env}, seeds {' '.join(map(str, missing))}, have no "
+                 "final_success_rate: remake them with scripts/records.py, which keeps a sparse task's success rate")
+    return np.array([record["final_success_rate"] for record in group])
 
 
 def solvers(records: Records, randoms: dict) -> Answer:
@@ -1256,8 +1262,8 @@ def solvers(records: Records, randoms: dict) -> Answer:
 
 EXPLORE_ANSWERS: dict[str, PerTask | Callable] = {  # by the question's id
     "Q1": solvers,
-    "Q2": PerTask(EE_AGENTS, BASELINES, beats_every_baseline, yes_on_one_task),
-    "Q3": PerTask(["ee_imitate_only"], EE_AGENTS,
+    "Q2": PerTask(grid_explore.EE_AGENTS, grid_explore.BASELINES, beats_every_baseline, yes_on_one_task),
+    "Q3": PerTask(["ee_imitate_only"], grid_explore.EE_AGENTS,
                   lambda cis: "stops holding" if "below" in map(reading, cis) else "holds", tasks_of_each),
     "Q4": PerTask(["ee_interval"], ["ee_first_exp"], yes_no_unclear, yes_on_one_task),
     "Q5": PerTask(["ee_first_exp"], ["ee_random_exp"], yes_no_unclear, yes_and_no_apart),

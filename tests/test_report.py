@@ -826,6 +826,15 @@ def test_question_1_counts_the_seeds_that_find_the_reward_and_solve_the_task_by_
     assert "| random policy | — | 1.0 ± 4.0 (100 episodes) | 0.02 | — | — | — |" in table.split(f"{CHEETAH}:")[1]
 
 
+def test_a_sparse_tasks_record_without_its_success_rate_is_a_one_line_error_not_a_failed_seed(store):
+    records = write_explore(store)
+    del records[(PENDULUM, "ppo_rnd", 2)]["final_success_rate"]
+    with pytest.raises(SystemExit) as stopped:
+        report.solvers(records, SPARSE_RANDOM)
+    assert str(stopped.value).startswith(f"error: the records of ppo_rnd on {PENDULUM}, seeds 2, have no "
+                                         "final_success_rate")
+
+
 def test_the_exploration_grids_page_prints_its_data_every_rule_and_a_figure_per_task(store):
     write_explore(store, {(CARTPOLE, "ee_first_exp"): 100.0}, missing=[(CHEETAH, "ee_random_exp", 5)])
     write_record(store / grid_explore.STORE, CARTPOLE, "ppo", 6, 1.0, steps=grid_explore.STEPS)  # not of the grid
