@@ -212,7 +212,9 @@ summarize() {  # commands file, array job id (or "")
         else
             for marker in $(seed_markers "$key"); do
                 seed_done "$marker" && continue
-                if [[ -e "$out/logs/$key.held" ]] && seed_held "$marker"; then state=held; else state=unstarted; break; fi
+                if [[ -e "$out/logs/$key.held" ]] && seed_held "$marker"; then state=held
+                elif seed_done "$marker"; then continue  # its holder finished it while the probe waited for its lock
+                else state=unstarted; break; fi
             done
         fi
         case $state in

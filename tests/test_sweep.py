@@ -1,6 +1,7 @@
 """scripts/sweep.sh: grids and plans run on this machine and as a SLURM job array (a fake python stands in for the
 runs), done seeds skipped, stopped runs counted, bad input refused."""
 
+import fcntl
 import json
 import os
 import signal
@@ -290,6 +291,27 @@ def test_two_local_sweeps_at_once_over_one_out_train_each_run_once(tmp_path):
         record = json.loads((results / "Hopper-v5" / "ppo" / f"seed{seed}.json").read_text())
         assert record["eval_episodes"] == 2 and record["resumes"] == []
     assert not list(out.glob("commands.*.tsv"))  # each sweep read its own list, and removed it
+
+
+def test_a_seed_its_holder_finishes_while_the_summary_waits_for_its_lock_counts_done(tmp_path):
+    # The race behind a CI failure: the other sweep ended the seed (done marker, then lock released) between the
+    # summary's look at the marker and its probe of the lock. The test is the other sweep, and lets go mid-probe.
+    logs = tmp_path / "sweep" / "logs"
+    logs.mkdir(parents=True)
+    (tmp_path / "sweep" / "commands.tsv").write_text("ppo__Hopper-v5__1\tppo.py --env-id Hopper-v5 --seed 1\n")
+    (logs / "ppo__Hopper-v5__1.held").write_text("sweep.sh pid 1 on elsewhere\n")
+    lock_path = logs / "ppo__Hopper-v5__1.lock"
+    with open(lock_path, "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        summary = subprocess.Popen(["bash", SWEEP, "--out", str(tmp_path / "sweep"), "--summary"],
+                                   stdout=subprocess.PIPE, text=True)
+        fds, deadline = Path(f"/proc/{summary.pid}/fd"), time.monotonic() + 30
+        while time.monotonic() < deadline and not any(
+                os.path.realpath(fd) == str(lock_path) for fd in fds.iterdir()):  # its probe waits for the lock
+            time.sleep(0.002)
+        (logs / "ppo__Hopper-v5__1.done").touch()
+    stdout, _ = summary.communicate(timeout=60)
+    assert summary.returncode == 0 and "sweep: 1 runs, 1 done, 0 failed" in stdout, stdout
 
 
 def test_an_env_id_with_a_slash_runs_under_its_file_safe_name_in_keys_logs_markers_and_records(tmp_path, fake_python):
