@@ -176,7 +176,8 @@ run_one() {
         if [[ -d "$out/runs/$key" ]]; then mv "$out/runs/$key" "$out/incomplete/$key.$(date +%s)"; fi
         echo "start $key"
     fi
-    rm -f "$out/logs/$key.failed" "$out/logs/$key.stopped" "$out/logs/$key.held"
+    # A .held note stays: another sweep may be writing it now, and the summary probes the lock behind it anyway
+    rm -f "$out/logs/$key.failed" "$out/logs/$key.stopped"
     echo "=== $(date -u '+%F %T') $cmd" >> "$out/logs/$key.log"
     trap 'stop_signal=TERM; kill -TERM "$child" 2> /dev/null' TERM
     trap 'stop_signal=USR1; kill -TERM "$child" 2> /dev/null' USR1
