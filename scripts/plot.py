@@ -217,23 +217,28 @@ def binned_curve(steps: np.ndarray, returns: np.ndarray, edges: np.ndarray) -> n
     return curve
 
 
-def random_returns(path: Path, envs: list[str], key: str = "return") -> dict[str, float]:
-    """Each env's random-policy return (or, with key "std", the std of its episodes' returns), from the table
-    `scripts/random_policy.py --out` writes; a missing one ends the program with a one-line error naming the
-    command that makes it."""
+def random_entries(path: Path, envs: list[str], keys: tuple[str, ...] = ("return",)) -> dict[str, dict]:
+    """Each env's entry in the table `scripts/random_policy.py --out` writes (its random policy's "return", the
+    "std" of its episodes' returns, ...), read once; an env without a number under each of keys ends the program
+    with a one-line error naming the command that makes it."""
     try:
         table = json.loads(path.read_text())
     except (OSError, ValueError) as error:
         sys.exit(f"error: cannot read the random-policy returns {path} ({error}); make them with "
                  f"python scripts/random_policy.py --env ENV --out {path}")
-    returns = {}
     for env in envs:
-        try:
-            returns[env] = float(table[env][key])
-        except (KeyError, TypeError, ValueError):
-            sys.exit(f"error: no random-policy {key} for {env} in {path}; add it with "
-                     f"python scripts/random_policy.py --env {env} --out {path}")
-    return returns
+        for key in keys:
+            try:
+                float(table[env][key])
+            except (KeyError, TypeError, ValueError):
+                sys.exit(f"error: no random-policy {key} for {env} in {path}; add it with "
+                         f"python scripts/random_policy.py --env {env} --out {path}")
+    return {env: table[env] for env in envs}
+
+
+def random_returns(path: Path, envs: list[str], key: str = "return") -> dict[str, float]:
+    """Each env's random-policy return (or, with key "std", the std of its episodes' returns): random_entries's."""
+    return {env: float(entry[key]) for env, entry in random_entries(path, envs, (key,)).items()}
 
 
 def score_matrix(scores: dict[str, dict[int, float]], envs: list[str]) -> np.ndarray:

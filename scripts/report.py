@@ -1343,9 +1343,9 @@ def main() -> None:
 
     tasks = sorted({env for grid in GRIDS.values() for env in grid.tasks})
     # Before anything is written: a missing random-policy return ends the program here.
-    randoms, stds = (plot.random_returns(args.random_returns, tasks, key) for key in ("return", "std"))
-    plot.random_returns(args.random_returns, EXPLORE.tasks)  # each task's entry, or the line that says how to make it
-    randoms_explore = {env: json.loads(args.random_returns.read_text())[env] for env in EXPLORE.tasks}
+    random_table = plot.random_entries(args.random_returns, tasks + EXPLORE.tasks, ("return", "std"))
+    randoms, stds = ({env: float(random_table[env][key]) for env in tasks} for key in ("return", "std"))
+    randoms_explore = {env: random_table[env] for env in EXPLORE.tasks}
     records, left_out = load_records(args.store)
     records_3m, left_out_3m = load_records(args.store / STORE_3M, GRIDS_3M, STEPS_3M)
     command = shlex.join(["python", "scripts/report.py", *sys.argv[1:]])
