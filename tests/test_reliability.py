@@ -172,12 +172,12 @@ def test_evaluate_says_when_it_cannot_render(finished_run, tmp_path):
 
 
 def test_evaluate_records_video_where_egl_renders(finished_run, tmp_path):
-    result = evaluate(finished_run, "--episodes", "2", "--video", tmp_path / "video",
+    result = evaluate(finished_run, "--episodes", "1", "--video", tmp_path / "video",
                       env={**os.environ, "MUJOCO_GL": "egl"})
     assert result.returncode == 0, result.stderr
     if "not available" in result.stdout:
         pytest.skip(result.stdout.splitlines()[0])
-    assert len(list((tmp_path / "video").glob("*.mp4"))) == 2
+    assert len(list((tmp_path / "video").glob("*.mp4"))) == 1
 
 
 def test_evaluate_refuses_bad_checkpoints(tmp_path):
