@@ -1,46 +1,45 @@
 """The statistics of the results pipeline (drawn in scripts/report.py): each written once, used by scripts/plot.py,
 scripts/report.py, scripts/parity.py and scripts/same_learning.py.
 
-- bootstrap_ci: a 95% stratified-bootstrap CI (rliable, RESAMPLES = 2,000 resamples, fixed random state) of a
-  statistic;
-- probability_of_improvement (rliable's, ties half) and iqm, the statistics it is taken of across tasks;
+- bootstrap_ci: a 95% stratified-bootstrap CI (rliable's, RESAMPLES = 2,000 resamples, fixed random state) of a
+  statistic: rliable's resamples, drawn as rliable draws them, and the statistic of all of them at once;
+- probability_of_improvement (rliable's, ties half), iqm and mean, the statistics it is taken of;
 - probability_with_ci: P(a seed of x ends above a seed of y), with its CI where each has enough seeds, as an
   Estimate, which keeps the scores it was drawn from;
-- resampled, redrawn_bounds and may_cross: the same bootstrap again under other seeds (vectorised), and whether
-  a bound lies within its own noise of a rule's threshold, for the rules' answers at their edge (report.py);
+- resampled, redrawn_bounds and may_cross: the bootstrap's resamples under any seed (vectorised), and whether a
+  bound lies within its own noise of a rule's threshold, for the rules' answers at their edge (report.py);
 - interval: a group of finals' CI of the mean from MIN_SEEDS_FOR_CI seeds, else the seeds' range;
 - welch: the difference of two means, with Welch's 95% t-interval and two-sided p-value.
 
 Scores are (runs x tasks) arrays, as rliable takes them. rliable and scipy are imported where they are used, as
-they are the plot extra's.
+they are the plot extra's. tests/test_stats.py checks every interval against rliable's own.
 """
 
 import numpy as np
 
 MIN_SEEDS_FOR_CI = 5  # below this, a bootstrap of so few values is no 95% interval
 RESAMPLES = 2000  # every interval the pages print: bootstrap_ci's, under seed 0
+# The percentiles of a 95% interval as arch (rliable's bootstrap) takes them, 100 alpha and 100 (1 - alpha) with
+# alpha = (1 - 0.95) / 2: in floating point the lower is a hair above 2.5, and so each bound is arch's to its last digit.
+ALPHA = (1.0 - 0.95) / 2
+PERCENTILES = [100 * ALPHA, 100 * (1.0 - ALPHA)]
 # may_cross: a bound is within its bootstrap's noise of a threshold unless the count of resamples that would have
 # to cross its quantile for it to reach the threshold is this many binomial standard deviations of that count away.
 NOISE_SDS = 5
 
 
 def bootstrap_ci(statistic, *scores: np.ndarray) -> tuple[float, float]:
-    """The 95% stratified-bootstrap CI (rliable, RESAMPLES resamples, fixed random state) of a statistic of a
-    (runs x tasks) score matrix, or of two of them, resampled independently (for a comparison).
+    """The 95% stratified-bootstrap CI of a statistic (probability_of_improvement, iqm or mean) of a (runs x tasks)
+    score matrix, or of two of them, resampled independently (for a comparison): rliable 1.2's percentile interval
+    of RESAMPLES resamples, drawn from numpy's global generator in rliable's order under seed 0 (resampled).
 
-    rliable 1.2's StratifiedBootstrap draws its resamples from numpy's global generator and never reads a
-    random_state it is given, so the same scores got another interval on each call (in the 3rd-4th digit):
-    the global generator is seeded here, and put back after, to make an interval a function of its scores."""
-    from rliable import library as rly  # the plot extra's; only needed for intervals
-
-    outside = np.random.get_state()
-    np.random.seed(0)
-    try:
-        _, ci = rly.get_interval_estimates({"scores": scores[0] if len(scores) == 1 else scores}, statistic,
-                                           reps=RESAMPLES)
-    finally:
-        np.random.set_state(outside)
-    return float(ci["scores"][0, 0]), float(ci["scores"][1, 0])
+    rliable calls the statistic once a resample, from Python: 2,000 calls an interval made the pages' intervals
+    most of report.py's time. rliable 1.2 also never reads a random_state it is given, so the same scores got
+    another interval on each call; seeding its global generator makes an interval a function of its scores."""
+    if statistic.__name__ not in MANY:
+        raise ValueError(f"bootstrap_ci: no vectorised form of {statistic.__name__}; it has {', '.join(MANY)}")
+    low, high = np.percentile(resampled(statistic.__name__, *scores, seed=0), PERCENTILES)
+    return float(low), float(high)
 
 
 def probability_of_improvement(x: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -58,6 +57,11 @@ def iqm(scores: np.ndarray) -> np.ndarray:
     from rliable import metrics  # the plot extra's; only needed here
 
     return np.array([metrics.aggregate_iqm(scores)])
+
+
+def mean(scores: np.ndarray) -> np.ndarray:
+    """The mean of (runs x tasks) scores, as the one-metric array rliable's interval estimates take."""
+    return np.array([scores.mean()])
 
 
 class Estimate(tuple):
@@ -80,24 +84,32 @@ def probability_with_ci(x: np.ndarray, y: np.ndarray, min_seeds: int = MIN_SEEDS
     return Estimate((float(probability_of_improvement(x, y)[0]), low, high), "probability_of_improvement", (x, y))
 
 
-# The statistics resampled() computes of many resamples at once, (resamples x runs x tasks) each: the same numbers
-# as probability_of_improvement's and the mean's of each resample.
+def iqm_of_many(scores: np.ndarray) -> np.ndarray:
+    """iqm of each of (resamples x runs x tasks) scores: scipy's trim_mean (rliable's aggregate_iqm), row by row,
+    whose partition and sum of the middle half it repeats in the same order."""
+    flat = scores.reshape(len(scores), -1)
+    cut = int(0.25 * flat.shape[1])  # trim_mean's lower cut; the upper is as many from the top
+    return np.partition(flat, (cut, flat.shape[1] - cut - 1), axis=1)[:, cut:flat.shape[1] - cut].mean(axis=1)
+
+
+# The statistics resampled() computes of many resamples at once, (resamples x runs x tasks) each, by the name of
+# the function whose numbers they are, resample by resample.
 MANY = {"probability_of_improvement": lambda x, y: ((x[:, :, None, :] > y[:, None, :, :])
                                                     + 0.5 * (x[:, :, None, :] == y[:, None, :, :])).mean(axis=(1, 2))
                                                    .mean(axis=1),
+        "iqm": iqm_of_many,
         "mean": lambda x: x.mean(axis=(1, 2))}
 
 
 def resampled(statistic: str, *scores: np.ndarray, seed: int, resamples: int = RESAMPLES) -> np.ndarray:
-    """The statistic (a name in MANY) of each of bootstrap_ci's resamples under np.random.seed(seed): the same
-    bootstrap, vectorised (rliable calls the statistic once a resample). Each array's runs are drawn with
-    replacement within each task, the arrays independently; where every array has as many runs, the indices are
-    drawn from numpy's global generator in rliable's order (a resample's indices of x, then of y), so that seed 0
-    gives bootstrap_ci's own resamples (tests/test_stats.py checks the bounds they give); otherwise from a
-    generator of the seed, the same draw another way. numpy's global state is put back after."""
+    """The statistic (a name in MANY) of each of rliable's resamples under np.random.seed(seed): each array's runs
+    drawn with replacement within each task, the arrays independently, from numpy's global generator in rliable's
+    order (a resample's indices of the first array, then of the next). Where every array has as many runs, one
+    draw holds many resamples' indices (the same numbers, as numpy draws them in turn); otherwise each resample
+    draws its own, as rliable does. numpy's global state is put back after."""
     sizes, cells = {array.shape[0] for array in scores}, [array.size for array in scores]
     chunk = max(1, 2_000_000 // sum(cells))  # resamples a step: memory stays bounded
-    outside, generator = np.random.get_state(), np.random.default_rng(seed)
+    outside = np.random.get_state()
     np.random.seed(seed)
     try:
         values = []
@@ -107,7 +119,8 @@ def resampled(statistic: str, *scores: np.ndarray, seed: int, resamples: int = R
                 drawn = np.split(np.random.randint(0, scores[0].shape[0], (reps, sum(cells))), np.cumsum(cells)[:-1],
                                  axis=1)
             else:
-                drawn = [generator.integers(0, array.shape[0], (reps, array.size)) for array in scores]
+                drawn = [np.array(draws) for draws in zip(*(
+                    [np.random.randint(0, array.shape[0], array.size) for array in scores] for _ in range(reps)))]
             values.append(MANY[statistic](*(array[index.reshape(reps, *array.shape), np.arange(array.shape[1])]
                                             for array, index in zip(scores, drawn))))
     finally:
@@ -118,9 +131,9 @@ def resampled(statistic: str, *scores: np.ndarray, seed: int, resamples: int = R
 def redrawn_bounds(statistic: str, *scores: np.ndarray, seeds: range,
                    resamples: int = RESAMPLES) -> np.ndarray:
     """bootstrap_ci's 95% CI of the statistic drawn again under each seed, with `resamples` resamples: a (seeds x 2)
-    array of (low, high), the 2.5th and 97.5th percentiles of resampled() (numpy's linear interpolation, as arch's
+    array of (low, high), the PERCENTILES of resampled() (numpy's linear interpolation, as arch's
     percentile interval takes them). How far a bound moves from seed to seed is the bootstrap's own noise."""
-    return np.array([np.percentile(resampled(statistic, *scores, seed=seed, resamples=resamples), [2.5, 97.5])
+    return np.array([np.percentile(resampled(statistic, *scores, seed=seed, resamples=resamples), PERCENTILES)
                      for seed in seeds])
 
 
@@ -139,7 +152,7 @@ def interval(finals: np.ndarray) -> tuple[float, float, str]:
     """(low, high, what it is) for a group's finals: a 95% stratified-bootstrap CI of the mean (rliable)
     from MIN_SEEDS_FOR_CI seeds on, the range of the seeds below that, nothing for one seed."""
     if len(finals) >= MIN_SEEDS_FOR_CI:
-        low, high = bootstrap_ci(lambda scores: np.array([scores.mean()]), finals[:, None])
+        low, high = bootstrap_ci(mean, finals[:, None])
         return low, high, f"95% CI (rliable bootstrap, {len(finals)} seeds)"
     if len(finals) > 1:
         return float(finals.min()), float(finals.max()), f"range of the {len(finals)} seeds (too few for a CI)"

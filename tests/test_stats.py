@@ -33,24 +33,42 @@ def test_probability_of_improvement_is_rliables_ties_half():
     assert stats.probability_of_improvement(np.ones((2, 1)), np.ones((3, 1)))[0] == 0.5
 
 
-def test_resampled_draws_bootstrap_cis_own_resamples_under_each_seed():
-    # The edge check redraws a bound under other seeds, vectorised: under a seed it must give rliable's own interval.
+def rliables_interval(statistic, *scores, seed=0):
     from rliable import library as rly
 
+    outside = np.random.get_state()
+    np.random.seed(seed)  # rliable 1.2 draws from numpy's global generator
+    _, ci = rly.get_interval_estimates({"s": scores if len(scores) > 1 else scores[0]}, statistic, reps=stats.RESAMPLES)
+    np.random.set_state(outside)
+    return ci["s"][:, 0]
+
+
+@pytest.mark.parametrize("statistic, shapes", [
+    (stats.probability_of_improvement, [(5, 3), (5, 3)]), (stats.probability_of_improvement, [(5, 1), (7, 1)]),
+    (stats.probability_of_improvement, [(6, 4), (5, 4)]), (stats.iqm, [(5, 5)]), (stats.iqm, [(7, 3)]),
+    (stats.mean, [(5, 1)]), (stats.mean, [(10, 1)]),
+])
+def test_bootstrap_ci_is_rliables_interval_of_the_same_resamples(statistic, shapes):
+    # The intervals are vectorised, not rliable's calls: they must be rliable's numbers, equal or unequal runs.
+    generator = np.random.default_rng(1)
+    scores = [generator.normal(size=shape) + 0.3 * index for index, shape in enumerate(shapes)]
+    scores[0][0, 0] = scores[-1][0, 0]  # a tie, which counts half
+    assert stats.bootstrap_ci(statistic, *scores) == tuple(rliables_interval(statistic, *scores))  # to the last digit
+
+
+def test_resampled_draws_rliables_resamples_under_each_seed():
+    # The edge check redraws a bound under other seeds: under a seed it must give rliable's own interval.
     generator = np.random.default_rng(1)
     x, y = generator.normal(size=(5, 3)), generator.normal(size=(5, 3)) + 0.3
-    finals = generator.normal(size=(5, 1))
-    assert np.percentile(stats.resampled("probability_of_improvement", x, y, seed=0), [2.5, 97.5]) == \
-        pytest.approx(stats.bootstrap_ci(stats.probability_of_improvement, x, y), abs=1e-12)  # float rounding apart
-    assert np.percentile(stats.resampled("mean", finals, seed=0), [2.5, 97.5]) == \
-        pytest.approx(stats.bootstrap_ci(lambda scores: np.array([scores.mean()]), finals), abs=1e-12)
     outside = np.random.get_state()
-    np.random.seed(7)
-    _, ci = rly.get_interval_estimates({"s": (x, y)}, stats.probability_of_improvement, reps=stats.RESAMPLES)
-    np.random.set_state(outside)
-    assert stats.redrawn_bounds("probability_of_improvement", x, y, seeds=range(7, 8))[0] == \
-        pytest.approx(ci["s"][:, 0], abs=1e-12)
+    assert (stats.redrawn_bounds("probability_of_improvement", x, y, seeds=range(7, 8))[0] ==
+            rliables_interval(stats.probability_of_improvement, x, y, seed=7)).all()
     assert (np.random.get_state()[1] == outside[1]).all()  # the caller's generator is left as it was
+
+
+def test_bootstrap_ci_refuses_a_statistic_it_has_no_vectorised_form_of():
+    with pytest.raises(ValueError, match="no vectorised form of median; it has probability_of_improvement, iqm"):
+        stats.bootstrap_ci(np.median, np.ones((5, 1)))
 
 
 @pytest.mark.parametrize("below, side, crosses", [
