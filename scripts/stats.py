@@ -19,6 +19,7 @@ import numpy as np
 
 MIN_SEEDS_FOR_CI = 5  # below this, a bootstrap of so few values is no 95% interval
 RESAMPLES = 2000  # every interval the pages print: bootstrap_ci's, under seed 0
+CHUNK_CELLS = 2_000_000  # resampled() takes as many resamples a step as keep its drawn scores to about this many
 # The percentiles of a 95% interval as arch (rliable's bootstrap) takes them, 100 alpha and 100 (1 - alpha) with
 # alpha = (1 - 0.95) / 2: in floating point the lower is a hair above 2.5, and so each bound is arch's to its last digit.
 ALPHA = (1.0 - 0.95) / 2
@@ -36,9 +37,10 @@ def bootstrap_ci(statistic, *scores: np.ndarray) -> tuple[float, float]:
     rliable calls the statistic once a resample, from Python: 2,000 calls an interval made the pages' intervals
     most of report.py's time. rliable 1.2 also never reads a random_state it is given, so the same scores got
     another interval on each call; seeding its global generator makes an interval a function of its scores."""
-    if statistic.__name__ not in MANY:
-        raise ValueError(f"bootstrap_ci: no vectorised form of {statistic.__name__}; it has {', '.join(MANY)}")
-    low, high = np.percentile(resampled(statistic.__name__, *scores, seed=0), PERCENTILES)
+    name = getattr(statistic, "__name__", None)
+    if name not in MANY or globals()[name] is not statistic:  # the function itself, not another of its name
+        raise ValueError(f"bootstrap_ci: no vectorised form of {statistic!r}; it has {', '.join(MANY)}")
+    low, high = np.percentile(resampled(name, *scores, seed=0), PERCENTILES)
     return float(low), float(high)
 
 
@@ -66,7 +68,7 @@ def mean(scores: np.ndarray) -> np.ndarray:
 
 class Estimate(tuple):
     """(estimate, low, high), a statistic and its bootstrap_ci, which unpacks as that tuple, with what it was drawn
-    from: the statistic's name in MANY ("probability_of_improvement" or "mean") and the score matrices, so that its
+    from: the statistic's name in MANY ("probability_of_improvement", "iqm" or "mean") and the score matrices, so that its
     bounds can be drawn again under other seeds (redrawn_bounds)."""
 
     def __new__(cls, values: tuple[float, float, float], statistic: str, scores: tuple[np.ndarray, ...]):
@@ -107,8 +109,10 @@ def resampled(statistic: str, *scores: np.ndarray, seed: int, resamples: int = R
     order (a resample's indices of the first array, then of the next). Where every array has as many runs, one
     draw holds many resamples' indices (the same numbers, as numpy draws them in turn); otherwise each resample
     draws its own, as rliable does. numpy's global state is put back after."""
+    if any(array.ndim != 2 for array in scores):
+        raise ValueError(f"resampled: scores are (runs x tasks) arrays, got shapes {[array.shape for array in scores]}")
     sizes, cells = {array.shape[0] for array in scores}, [array.size for array in scores]
-    chunk = max(1, 2_000_000 // sum(cells))  # resamples a step: memory stays bounded
+    chunk = max(1, CHUNK_CELLS // sum(cells))  # resamples a step: memory stays bounded
     outside = np.random.get_state()
     np.random.seed(seed)
     try:

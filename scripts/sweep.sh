@@ -162,7 +162,7 @@ run_one() {
     for marker in $(seed_markers "$key"); do seed_done "$marker" || pending=1; done
     if ((!pending)); then echo "skip  $key (done)"; return 0; fi
     if ! hold_seeds "$key"; then  # another live sweep or array task runs it: its writer, not this one
-        echo "$holder" > "$out/logs/$key.held"; echo "held  $key ($holder): another sweep runs it"; return 0
+        echo "held  $key ($holder): another sweep runs it"; return 0
     fi
     pending=0  # again, under the locks: the sweep that held them may have finished it
     for marker in $(seed_markers "$key"); do seed_done "$marker" || pending=1; done
@@ -176,7 +176,6 @@ run_one() {
         if [[ -d "$out/runs/$key" ]]; then mv "$out/runs/$key" "$out/incomplete/$key.$(date +%s)"; fi
         echo "start $key"
     fi
-    # A .held note stays: another sweep may be writing it now, and the summary probes the lock behind it anyway
     rm -f "$out/logs/$key.failed" "$out/logs/$key.stopped"
     echo "=== $(date -u '+%F %T') $cmd" >> "$out/logs/$key.log"
     trap 'stop_signal=TERM; kill -TERM "$child" 2> /dev/null' TERM
@@ -213,9 +212,14 @@ summarize() {  # commands file, array job id (or "")
         else
             for marker in $(seed_markers "$key"); do
                 seed_done "$marker" && continue
-                if [[ -e "$out/logs/$key.held" ]] && seed_held "$marker"; then state=held
-                elif seed_done "$marker"; then continue  # its holder finished it while the probe waited for its lock
-                else state=unstarted; break; fi
+                if seed_held "$marker"; then state=held; continue; fi
+                # The lock is free: its holder may have ended the run while the probe waited for it (a holder writes
+                # its markers before its lock goes).
+                seed_done "$marker" && continue
+                if [[ -e "$out/logs/$key.failed" ]]; then state=failed
+                elif [[ -e "$out/logs/$key.stopped" ]]; then state=stopped
+                else state=unstarted; fi
+                break
             done
         fi
         case $state in
@@ -474,7 +478,7 @@ fi
 # Local back end: at most $workers runs at a time, each on one torch thread. SIGTERM or SIGUSR1 goes on
 # to the running runs (each writes its checkpoint) and starts no more.
 stopping=0
-while IFS=$'\t' read -r key _; do rm -f "$out/logs/$key".{failed,stopped,held}; done < "$commands"  # an earlier sweep's
+while IFS=$'\t' read -r key _; do rm -f "$out/logs/$key".{failed,stopped}; done < "$commands"  # an earlier sweep's
 trap 'stopping=1; kill -TERM $(jobs -rp) 2> /dev/null' TERM USR1
 while IFS=$'\t' read -r key cmd; do
     while ((!stopping)) && (($(jobs -rp | wc -l) >= workers)); do wait -n; done

@@ -38,18 +38,24 @@ def rliables_interval(statistic, *scores, seed=0):
 
     outside = np.random.get_state()
     np.random.seed(seed)  # rliable 1.2 draws from numpy's global generator
-    _, ci = rly.get_interval_estimates({"s": scores if len(scores) > 1 else scores[0]}, statistic, reps=stats.RESAMPLES)
-    np.random.set_state(outside)
+    try:
+        _, ci = rly.get_interval_estimates({"s": scores if len(scores) > 1 else scores[0]}, statistic,
+                                           reps=stats.RESAMPLES)
+    finally:
+        np.random.set_state(outside)
     return ci["s"][:, 0]
 
 
 @pytest.mark.parametrize("statistic, shapes", [
     (stats.probability_of_improvement, [(5, 3), (5, 3)]), (stats.probability_of_improvement, [(5, 1), (7, 1)]),
     (stats.probability_of_improvement, [(6, 4), (5, 4)]), (stats.iqm, [(5, 5)]), (stats.iqm, [(7, 3)]),
-    (stats.mean, [(5, 1)]), (stats.mean, [(10, 1)]),
+    (stats.mean, [(5, 1)]), (stats.mean, [(10, 1)]), (stats.mean, [(5, 3)]),
 ])
-def test_bootstrap_ci_is_rliables_interval_of_the_same_resamples(statistic, shapes):
-    # The intervals are vectorised, not rliable's calls: they must be rliable's numbers, equal or unequal runs.
+@pytest.mark.parametrize("chunk_cells", [stats.CHUNK_CELLS, 100])  # all resamples in one step, or 2,000 / 100 of them
+def test_bootstrap_ci_is_rliables_interval_of_the_same_resamples(statistic, shapes, chunk_cells, monkeypatch):
+    # The intervals are vectorised, not rliable's calls: they must be rliable's numbers, equal or unequal runs,
+    # however many resamples a step takes.
+    monkeypatch.setattr(stats, "CHUNK_CELLS", chunk_cells)
     generator = np.random.default_rng(1)
     scores = [generator.normal(size=shape) + 0.3 * index for index, shape in enumerate(shapes)]
     scores[0][0, 0] = scores[-1][0, 0]  # a tie, which counts half
@@ -66,9 +72,12 @@ def test_resampled_draws_rliables_resamples_under_each_seed():
     assert (np.random.get_state()[1] == outside[1]).all()  # the caller's generator is left as it was
 
 
-def test_bootstrap_ci_refuses_a_statistic_it_has_no_vectorised_form_of():
-    with pytest.raises(ValueError, match="no vectorised form of median; it has probability_of_improvement, iqm"):
-        stats.bootstrap_ci(np.median, np.ones((5, 1)))
+def test_bootstrap_ci_refuses_a_statistic_it_has_no_vectorised_form_of_and_scores_of_another_shape():
+    for statistic in (np.median, np.mean):  # np.mean: another function of a name it has
+        with pytest.raises(ValueError, match="no vectorised form of <function .*; it has probability_of_improvement, iqm"):
+            stats.bootstrap_ci(statistic, np.ones((5, 1)))
+    with pytest.raises(ValueError, match=r"scores are \(runs x tasks\) arrays, got shapes \[\(5, 3, 3\)\]"):
+        stats.bootstrap_ci(stats.mean, np.ones((5, 3, 3)))
 
 
 @pytest.mark.parametrize("below, side, crosses", [

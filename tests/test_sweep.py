@@ -293,13 +293,19 @@ def test_two_local_sweeps_at_once_over_one_out_train_each_run_once(tmp_path):
     assert not list(out.glob("commands.*.tsv"))  # each sweep read its own list, and removed it
 
 
-def test_a_seed_its_holder_finishes_while_the_summary_waits_for_its_lock_counts_done(tmp_path):
-    # The race behind a CI failure: the other sweep ended the seed (done marker, then lock released) between the
-    # summary's look at the marker and its probe of the lock. The test is the other sweep, and lets go mid-probe.
+@pytest.mark.parametrize("ending, summary_line, status", [
+    ("ppo__Hopper-v5__1.done", "sweep: 1 runs, 1 done, 0 failed", 0),
+    ("ppo__Hopper-v5__1.failed", "sweep: 1 runs, 0 done, 1 failed", 1),
+    ("ppo__Hopper-v5__1.stopped", "sweep: 1 runs, 0 done, 0 failed, 1 stopped (they resume), 0 not started", 1),
+])
+def test_a_run_its_holder_ends_while_the_summary_waits_for_its_lock_counts_as_it_ended(tmp_path, ending, summary_line,
+                                                                                        status):
+    # The race behind a CI failure: the other sweep ended the run (its marker written, then its lock released)
+    # between the summary's look at the markers and its probe of the lock. The test is that other sweep: it lets go
+    # while the summary's probe waits for the lock.
     logs = tmp_path / "sweep" / "logs"
     logs.mkdir(parents=True)
     (tmp_path / "sweep" / "commands.tsv").write_text("ppo__Hopper-v5__1\tppo.py --env-id Hopper-v5 --seed 1\n")
-    (logs / "ppo__Hopper-v5__1.held").write_text("sweep.sh pid 1 on elsewhere\n")
     lock_path = logs / "ppo__Hopper-v5__1.lock"
     with open(lock_path, "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
@@ -309,9 +315,9 @@ def test_a_seed_its_holder_finishes_while_the_summary_waits_for_its_lock_counts_
         while time.monotonic() < deadline and not any(
                 os.path.realpath(fd) == str(lock_path) for fd in fds.iterdir()):  # its probe waits for the lock
             time.sleep(0.002)
-        (logs / "ppo__Hopper-v5__1.done").touch()
+        (logs / ending).touch()
     stdout, _ = summary.communicate(timeout=60)
-    assert summary.returncode == 0 and "sweep: 1 runs, 1 done, 0 failed" in stdout, stdout
+    assert summary.returncode == status and stdout.splitlines()[-1] == summary_line, stdout
 
 
 def test_an_env_id_with_a_slash_runs_under_its_file_safe_name_in_keys_logs_markers_and_records(tmp_path, fake_python):
