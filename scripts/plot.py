@@ -338,11 +338,14 @@ def agent_colours(agents: list[str]) -> dict[str, str]:
     return {agent: COLOURS[agent] if agent in COLOURS else next(spare) for agent in agents}
 
 
-Panel = tuple[str, str | None, dict[str, list[Run]]]  # its title, y label (None: none) and each agent's runs
+# A panel: its title, y label (None: none), each agent's runs, and the range its metric can take, (low, high), either
+# None for no bound, to which the std band is clipped (None: not clipped).
+Panel = tuple[str, str | None, dict[str, list[Run]], tuple[float | None, float | None] | None]
 
 
 def draw_panels(panels: list[Panel], agents: list[str], out: Path, points: int, title: str) -> tuple[list, list]:
-    """Draws OUT.png, three panels a row, each its agents' mean over seeds with a band of one std and their
+    """Draws OUT.png, three panels a row, each its agents' mean over seeds with a band of one std (clipped to the
+    range its metric can take, where the panel gives one) and their
     exploration stages shaded (or their switches ticked), one legend below them all, the title above; returns the
     table's rows (each panel's agents' final values) and the stage-switch lines, a panel's title naming them."""
     colours = agent_colours(agents)
@@ -351,7 +354,7 @@ def draw_panels(panels: list[Panel], agents: list[str], out: Path, points: int, 
     with plt.rc_context({"font.size": 12, "axes.titlesize": 14, "legend.fontsize": 12.5}):
         figure, axes = plt.subplots(panel_rows, columns, figsize=(4.0 * columns, 3.2 * panel_rows), squeeze=False)
         rows, switch_lines = [], []
-        for i, (ax, (env, ylabel, by_agent)) in enumerate(zip(axes.flat, panels)):
+        for i, (ax, (env, ylabel, by_agent, band_range)) in enumerate(zip(axes.flat, panels)):
             stages = []  # (agent, colour, spans) of the agents whose seeds explore over the same steps
             max_step = 0
             for agent in agents:
@@ -364,7 +367,8 @@ def draw_panels(panels: list[Panel], agents: list[str], out: Path, points: int, 
                 max_step = max(max_step, edges[-1])
                 mean, std = np.nanmean(curves, 0), np.nanstd(curves, 0)
                 ax.plot(centres, mean, label=agent, color=colours[agent], linewidth=1.8)
-                ax.fill_between(centres, mean - std, mean + std, color=colours[agent], alpha=0.18, linewidth=0)
+                band = (mean - std, mean + std) if band_range is None else np.clip((mean - std, mean + std), *band_range)
+                ax.fill_between(centres, *band, color=colours[agent], alpha=0.18, linewidth=0)
                 by_seed = {seed: switches for seed, _, _, switches, *_ in group}
                 if any(by_seed.values()):  # an EE agent's: its stages' switches
                     switch_lines.append(f"- {env} {agent}: " + mark_switches(
@@ -437,7 +441,7 @@ def write_plot(every_run: dict, agents: list[str], out: Path, points: int, title
     aggregate, aggregate_lines = across_tasks(every_run, agents, reference, random_path, baselines, leave_out_unscaled)
     columns = min(COLUMNS, len(envs))
     panels = [(env, "episodic return" if i % columns == 0 else None,
-               {agent: runs[(env, agent)] for agent in agents if (env, agent) in runs}) for i, env in enumerate(envs)]
+               {agent: runs[(env, agent)] for agent in agents if (env, agent) in runs}, None) for i, env in enumerate(envs)]
     rows, switch_lines = draw_panels(panels, agents, out, points, title)
 
     write_csv(out.with_suffix(".csv"), rows)

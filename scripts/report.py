@@ -1278,10 +1278,13 @@ def terms() -> list[str]:
 
 def explore_figures(records: Records, out: Path) -> list[str]:
     """A figure per task, drawn into out.parent/results/explore_{task}.png: return and success rate beside each
-    other, each agent's mean and one std over its seeds, the exploration stages of the EE agents shaded where all
+    other, each agent's mean and one std over its seeds (clipped to the metric's range: returns of 0 or more, rates
+    of 0 to 1), the exploration stages of the EE agents shaded where all
     their seeds explore over the same steps (read from the runs' nu: ee_ppo.py's NuSchedule, the square wave's one
     place)."""
-    lines = ["", "## A figure per task: return and success rate", ""]
+    lines = ["", "## A figure per task: return and success rate", "",
+             "Each curve is an agent's mean over its seeds, with a band of one std clipped to what its metric can take "
+             "(a return of 0 or more, a rate from 0 to 1).", ""]
     for env in EXPLORE.tasks:
         by_agent = {agent: cell_records(records, env, agent) for agent in EXPLORE.agents}
         done, total = runs_done(records, EXPLORE.agents, [env])
@@ -1290,9 +1293,10 @@ def explore_figures(records: Records, out: Path) -> list[str]:
             lines += ["No runs yet.", ""]
             continue
         panels = [(label, label, {agent: [plot.record_run(r, curve, final) for r in group]
-                                              for agent, group in by_agent.items() if group})
-                  for label, curve, final in (("episodic return", "episodic_return", "final_return"),
-                                              ("success rate", "success_rate", "final_success_rate"))]
+                                  for agent, group in by_agent.items() if group}, band_range)
+                  for label, curve, final, band_range in (
+                      ("episodic return", "episodic_return", "final_return", (0, None)),  # every reward is 0 or more
+                      ("success rate", "success_rate", "final_success_rate", (0, 1)))]
         name = f"explore_{file_safe_id(env)}"
         title = (f"{env}: {done} of {total} runs (seeds 1-5, {grid_explore.STEPS // 1_000_000}M steps, episodic "
                  "reward); mean and one std over the seeds")

@@ -222,6 +222,24 @@ def test_stages_are_shaded_where_seeds_agree_and_switches_ticked_per_seed_where_
     plot.plt.close("all")
 
 
+def test_a_panels_std_band_is_clipped_to_the_range_its_metric_can_take(tmp_path, monkeypatch):
+    bands, fill_between = [], plot.plt.Axes.fill_between
+
+    def band_kept(ax, x, low, high, **style):  # each band's lowest and highest point, as drawn
+        bands.append((np.min(low), np.max(high)))
+        return fill_between(ax, x, low, high, **style)
+
+    def runs(rates):
+        return [(seed, steps, np.full(10, rate), [], [], rate) for seed, rate in enumerate(rates, 1)]
+
+    monkeypatch.setattr(plot.plt.Axes, "fill_between", band_kept)
+    steps = np.arange(10) * 100.0 + 50  # a point in each of the 10 bins
+    by_agent = {"ppo": runs([0.0, 1.0, 1.0]), "ppo_rnd": runs([0.0, 0.0, 1.0])}  # 0.67 and 0.33, +- 0.47
+    panels = [("success rate", "success rate", by_agent, (0, 1)), ("unclipped", None, by_agent, None)]
+    plot.draw_panels(panels, ["ppo", "ppo_rnd"], tmp_path / "figure", 10, "title")
+    assert np.round(bands, 2).tolist() == [[0.2, 1.0], [0.0, 0.80], [0.2, 1.14], [-0.14, 0.8]]
+
+
 def test_a_figure_of_six_tasks_is_two_rows_of_three_in_the_given_order(tmp_path):
     records = tmp_path / "results"
     tasks = ["Hopper-v5", "Walker2d-v5", "HalfCheetah-v5", "Swimmer-v5", "Ant-v5", "Humanoid-v5"]
