@@ -311,13 +311,24 @@ def test_a_run_its_holder_ends_while_the_summary_waits_for_its_lock_counts_as_it
         fcntl.flock(lock, fcntl.LOCK_EX)
         summary = subprocess.Popen(["bash", SWEEP, "--out", str(tmp_path / "sweep"), "--summary"],
                                    stdout=subprocess.PIPE, text=True)
-        fds, deadline = Path(f"/proc/{summary.pid}/fd"), time.monotonic() + 30
-        while time.monotonic() < deadline and not any(
-                os.path.realpath(fd) == str(lock_path) for fd in fds.iterdir()):  # its probe waits for the lock
-            time.sleep(0.002)
+        probing = has_open(summary, lock_path)  # its probe waits for the lock
         (logs / ending).touch()
     stdout, _ = summary.communicate(timeout=60)
+    assert probing, f"the summary never opened {lock_path}: {stdout}"
     assert summary.returncode == status and stdout.splitlines()[-1] == summary_line, stdout
+
+
+def has_open(process, path, timeout=30):
+    """Whether the live process opens path (one of its descriptors points at it) within timeout seconds."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and process.poll() is None:
+        try:
+            if any(os.path.realpath(fd) == str(path) for fd in Path(f"/proc/{process.pid}/fd").iterdir()):
+                return True
+        except FileNotFoundError:  # it ended as we looked
+            return False
+        time.sleep(0.002)
+    return False
 
 
 def test_an_env_id_with_a_slash_runs_under_its_file_safe_name_in_keys_logs_markers_and_records(tmp_path, fake_python):
