@@ -91,7 +91,7 @@ COLOURS = {"ppo": "tab:gray", "ppo_rnd": "tab:brown", "ppo_gasil": "tab:green", 
            **{f"direct_b{beta}": matplotlib.colormaps["plasma"](shade)
               for beta, shade in zip((1, 2, 4, 8, 16), (0.0, 0.25, 0.5, 0.68, 0.82))}}
 COLUMNS = 3  # panels a row: six tasks make 2 x 3, readable at page width
-SHARED_STAGE = "0.5"  # the grey of an exploration stage that several agents share
+SHARED_STAGE = "tab:cyan"  # an exploration stage that several agents share: no agent's colour (ppo's is grey)
 
 
 Switches = list[tuple[int, str]]  # a run's stage switches: (step, "↓" explore -> imitate or "↑" imitate -> explore)
