@@ -269,12 +269,13 @@ def aggregate_row(metric: str, agent: str, baseline: str, envs: list[str], stati
             "interval_high": high, "interval": method}
 
 
-def across_tasks(runs: dict, agents: list[str], reference: str, random_path: Path,
+def across_tasks(runs: dict, agents: list[str], reference: str, randoms: dict[str, float], random_path: Path,
                  baselines: list[str] = BASELINES, leave_out_unscaled: bool = False) -> tuple[list[dict], list[str]]:
     """The across-task rows (each agent's IQM of normalised scores; each EE agent not among the baselines, its
     probability of improvement over each baseline) and the markdown lines that show them, or the line that
-    says why there are none. A task where the reference does not beat random is an error, or with
-    leave_out_unscaled left out and said so (for a report that must be made from whatever runs are in)."""
+    says why there are none. randoms holds the random-policy return of each task with runs of the reference,
+    read by the caller from random_path (which the lines name). A task where the reference does not beat random
+    is an error, or with leave_out_unscaled left out and said so (for a report made from whatever runs are in)."""
     envs = sorted({env for env, agent in runs if agent in agents})
     if len(envs) < 2:
         return [], [f"Across tasks: none; the aggregate needs two or more tasks, and the data hold one ({envs[0]})."]
@@ -282,7 +283,6 @@ def across_tasks(runs: dict, agents: list[str], reference: str, random_path: Pat
     if len(normalised) < 2:
         return [], [f"Across tasks: none; the aggregate needs two or more tasks with runs of {reference} to "
                     f"normalise by, and it has {len(normalised)}."]
-    randoms = random_returns(random_path, normalised)
     reference_means = {env: float(np.mean([final for *_, final in runs[(env, reference)]])) for env in normalised}
     unscaled = [env for env in normalised if reference_means[env] <= randoms[env]]
     if unscaled and not leave_out_unscaled:
@@ -428,17 +428,18 @@ def draw_panels(panels: list[Panel], agents: list[str], out: Path, points: int, 
 
 
 def write_plot(every_run: dict, agents: list[str], out: Path, points: int, title: str, reference: str,
-               random_path: Path, baselines: list[str], leave_out_unscaled: bool = False,
+               randoms: dict[str, float], random_path: Path, baselines: list[str], leave_out_unscaled: bool = False,
                envs: list[str] | None = None) -> list[str]:
     """Draws the agents' runs among every_run ((env, agent) -> runs; the reference agent's too, when it is not
     plotted) and writes OUT.png, OUT.csv, OUT.md and, with an aggregate, OUT_aggregate.csv (across_tasks says
-    what leave_out_unscaled does); returns OUT.md's lines. The panels and the table's rows go in the order of
+    what randoms and leave_out_unscaled are); returns OUT.md's lines. The panels and the table's rows go in the order of
     envs, where given (then any other env with runs, by name), else by name."""
     runs = {key: value for key, value in every_run.items() if key[1] in agents}
     found = sorted({env for env, _ in runs})
     envs = [env for env in envs or [] if env in found] + [env for env in found if env not in (envs or [])]
     # Before anything is written: bad input to the normalisation ends the program here.
-    aggregate, aggregate_lines = across_tasks(every_run, agents, reference, random_path, baselines, leave_out_unscaled)
+    aggregate, aggregate_lines = across_tasks(every_run, agents, reference, randoms, random_path, baselines,
+                                             leave_out_unscaled)
     columns = min(COLUMNS, len(envs))
     panels = [(env, "episodic return" if i % columns == 0 else None,
                {agent: runs[(env, agent)] for agent in agents if (env, agent) in runs}, None) for i, env in enumerate(envs)]
@@ -485,8 +486,12 @@ def main() -> None:
     agents = args.agents or FIGURES.get(args.figure) or sorted({agent for _, agent in every_run})
     if not any(agent in agents for _, agent in every_run):
         sys.exit(f"error: no runs with {TAG} for agents {' '.join(agents)} under {' '.join(map(str, args.folders))}")
-    lines = write_plot(every_run, agents, args.out, args.points, args.title, args.reference, args.random_returns,
-                       args.baselines)
+    # Before anything is written: with two or more tasks to normalise (across_tasks' least), a task with runs of
+    # the reference and no random-policy return ends the program here.
+    reference_envs = sorted({env for env, agent in every_run if agent == args.reference})
+    randoms = random_returns(args.random_returns, reference_envs) if len(reference_envs) >= 2 else {}
+    lines = write_plot(every_run, agents, args.out, args.points, args.title, args.reference, randoms,
+                       args.random_returns, args.baselines)
     print("\n".join(lines))
 
 

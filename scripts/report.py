@@ -960,8 +960,8 @@ def grid_section(records: Records, name: str, grid: Grid, out: Path, random_path
     title = (f"{grid.title}: {done} of {total} runs (seeds 1-5, 1M steps, episodic reward); "
              "mean and one std over the seeds")
     lines += [f"![{grid.title}](results/{name}.png)", ""]
-    lines += plot.write_plot(every_run, grid.agents, out.parent / "results" / name, POINTS, title, REFERENCE, random_path,
-                             grid.baselines, leave_out_unscaled=True, envs=grid.tasks)
+    lines += plot.write_plot(every_run, grid.agents, out.parent / "results" / name, POINTS, title, REFERENCE, randoms,
+                             random_path, grid.baselines, leave_out_unscaled=True, envs=grid.tasks)
     if name in OURS:  # does our agent match (or beat) the baselines it is for? task by task
         lines += ["", "Per task, the probability of improvement (95% CI where each has 5 seeds):", ""]
         lines += improvement_table(records, grid.tasks, [OURS[name]], grid.baselines)[1]
@@ -1089,7 +1089,7 @@ def grids_differ(records: Records, records_1m: Records, agents: list[str]) -> li
             "the 1M grid's, any of them may have moved it."] if apart else []
 
 
-def figure_3m(records: Records, out: Path, random_path: Path) -> list[str]:
+def figure_3m(records: Records, out: Path, randoms: dict[str, float], random_path: Path) -> list[str]:
     """The 3M grid's figure and plot.py's tables, drawn into out.parent/results/fig3_3m*: Fig. 3's layout, its
     tasks three panels a row, the exploration stages of both schedules shaded (plot.py shades an agent's where all
     its seeds explore over the same steps)."""
@@ -1108,12 +1108,12 @@ def figure_3m(records: Records, out: Path, random_path: Path) -> list[str]:
               "at the scripts' defaults, read from the runs' nu. The 1M grid's Fig. 3, other runs, is another file "
               "(results/fig3.png), with its steps to 1M.", ""]
     return lines + plot.write_plot(every_run, AGENTS_3M, out.parent / "results" / "fig3_3m", POINTS_3M, title,
-                                   REFERENCE, random_path, BASELINES_3M, leave_out_unscaled=True,
+                                   REFERENCE, randoms, random_path, BASELINES_3M, leave_out_unscaled=True,
                                    envs=MAIN_TASKS + [SWIMMER])
 
 
-def page_3m(store: Path, records: Records, left_out: int, out: Path, page_1m: str, random_path: Path,
-            records_1m: Records, command: str) -> list[str]:
+def page_3m(store: Path, records: Records, left_out: int, out: Path, page_1m: str, randoms: dict[str, float],
+            random_path: Path, records_1m: Records, command: str) -> list[str]:
     """The 3M grid's page (out: its path, beside the 1M page named page_1m) from its records, read from store
     (left_out: the others there): every heading names the horizon."""
     lines = ["# Results at 3M steps: Fig. 3's agents over the interval schedule's three periods", "",
@@ -1139,7 +1139,7 @@ def page_3m(store: Path, records: Records, left_out: int, out: Path, page_1m: st
              "written by hand.")
     lines += ["", *claim_section("Questions at 3M steps", intro, QUESTIONS_3M,
                                  Page(records, records_1m=records_1m, page_1m=page_1m))]
-    return lines + figure_3m(records, out, random_path)
+    return lines + figure_3m(records, out, randoms, random_path)
 
 
 # ======== A grid drawn from its data: the exploration grid's page (scripts/grid_explore.py) ================
@@ -1279,9 +1279,8 @@ def terms() -> list[str]:
 def explore_figures(records: Records, out: Path) -> list[str]:
     """A figure per task, drawn into out.parent/results/explore_{task}.png: return and success rate beside each
     other, each agent's mean and one std over its seeds (clipped to the metric's range: returns of 0 or more, rates
-    of 0 to 1), the exploration stages of the EE agents shaded where all
-    their seeds explore over the same steps (read from the runs' nu: ee_ppo.py's NuSchedule, the square wave's one
-    place)."""
+    of 0 to 1), and the EE agents' exploration stages shaded where all their seeds explore over the same steps
+    (read from the runs' nu: ee_ppo.py's NuSchedule, the square wave's one place)."""
     lines = ["", "## A figure per task: return and success rate", "",
              "Each curve is an agent's mean over its seeds, with a band of one std clipped to what its metric can take "
              "(a return of 0 or more, a rate from 0 to 1).", ""]
@@ -1375,8 +1374,8 @@ def main() -> None:
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text("\n".join(lines) + "\n", encoding="utf-8")
     print(f"wrote {args.out}: {len(records)} runs of the grids, {left_out} other records left out")
-    lines_3m = page_3m(args.store / STORE_3M, records_3m, left_out_3m, out_3m, args.out.name, args.random_returns,
-                       records, command)
+    lines_3m = page_3m(args.store / STORE_3M, records_3m, left_out_3m, out_3m, args.out.name, randoms,
+                       args.random_returns, records, command)
     out_3m.write_text("\n".join(lines_3m) + "\n", encoding="utf-8")
     print(f"wrote {out_3m}: {len(records_3m)} runs of the 3M grid, {left_out_3m} other records left out")
     store_explore = args.store / grid_explore.STORE

@@ -106,7 +106,8 @@ def test_plot_across_tasks_needs_two_tasks_the_reference_and_five_seeds_for_an_i
     write_random_returns(randoms, TASKS)
 
     def aggregate(folder, agents=("ppo", "ee_first_exp")):
-        return plot.across_tasks(plot.load_runs([folder]), list(agents), "ppo", randoms)
+        return plot.across_tasks(plot.load_runs([folder]), list(agents), "ppo", plot.random_returns(randoms, list(TASKS)),
+                                 randoms)
 
     one_task = tmp_path / "one_task"
     write_scores(one_task, ["Hopper-v5"], "ppo", 1.0)
@@ -247,8 +248,7 @@ def test_a_figure_of_six_tasks_is_two_rows_of_three_in_the_given_order(tmp_path)
         for seed in (1, 2):
             write_record(records, env, "ppo", seed, 100.0)
             write_record(records, env, "ee_first_exp", seed, 200.0, nu=[1, 1, 1, 0, 0, 0, 0, 0, 0, 0])
-    randoms = tmp_path / "random.json"
-    randoms.write_text(json.dumps({env: {"return": 0.0, "std": 1.0} for env in tasks}))
+    randoms = {env: 0.0 for env in tasks}
     drawn, real_subplots = [], plot.plt.subplots
 
     def subplots(*args, **kwargs):  # the real one, keeping its axes to look at
@@ -259,7 +259,7 @@ def test_a_figure_of_six_tasks_is_two_rows_of_three_in_the_given_order(tmp_path)
     plot.plt.subplots = subplots
     try:
         lines = plot.write_plot(plot.load_runs([records]), ["ppo", "ee_first_exp"], tmp_path / "fig", 10, "", "ppo",
-                                randoms, [], leave_out_unscaled=True, envs=tasks)
+                                randoms, tmp_path / "random.json", [], leave_out_unscaled=True, envs=tasks)
     finally:
         plot.plt.subplots = real_subplots
     (axes,) = drawn
@@ -280,7 +280,7 @@ def test_a_one_panel_figure_widens_to_hold_its_legend(tmp_path):
     plot.plt.close = lambda figure: closed.append(figure)  # keep the drawn figure to look at
     try:
         plot.write_plot(plot.load_runs([records]), ["ee_interval", "ee_first_exp"], tmp_path / "fig", 10, "", "ppo",
-                        tmp_path / "no_randoms.json", [], envs=["Hopper-v5"])
+                        {}, tmp_path / "no_randoms.json", [], envs=["Hopper-v5"])
     finally:
         plot.plt.close = real_close
     (figure,) = closed

@@ -70,7 +70,9 @@ def test_random_policy_stores_its_return_where_plot_normalises_by_it(tmp_path):
     records = tmp_path / "results"
     for agent, level in (("ppo", 1.0), ("ee_first_exp", 3.0)):
         write_scores(records, ["Hopper-v5", "InvertedPendulum-v5"], agent, level, tasks=tasks)
-    rows, _ = plot.across_tasks(plot.load_runs([records]), ["ppo", "ee_first_exp"], "ppo", randoms)
+    envs = ["Hopper-v5", "InvertedPendulum-v5"]
+    rows, _ = plot.across_tasks(plot.load_runs([records]), ["ppo", "ee_first_exp"], "ppo",
+                                plot.random_returns(randoms, envs), randoms)
     assert rows[1]["agent"] == "ee_first_exp" and rows[1]["estimate"] == pytest.approx(3.0)
 
 
