@@ -345,9 +345,9 @@ Panel = tuple[str, str | None, dict[str, list[Run]], tuple[float | None, float |
 
 def draw_panels(panels: list[Panel], agents: list[str], out: Path, points: int, title: str) -> tuple[list, list]:
     """Draws OUT.png, three panels a row, each its agents' mean over seeds with a band of one std (clipped to the
-    range its metric can take, where the panel gives one) and their
-    exploration stages shaded (or their switches ticked), one legend below them all, the title above; returns the
-    table's rows (each panel's agents' final values) and the stage-switch lines, a panel's title naming them."""
+    range its metric can take, where the panel gives one) and their exploration stages shaded (or their switches
+    ticked), one legend below them all, the title above; returns the table's rows (each panel's agents' final
+    values) and the stage-switch lines, a panel's title naming them."""
     colours = agent_colours(agents)
     columns = min(COLUMNS, len(panels))
     panel_rows = -(-len(panels) // columns)
@@ -432,8 +432,8 @@ def write_plot(every_run: dict, agents: list[str], out: Path, points: int, title
                envs: list[str] | None = None) -> list[str]:
     """Draws the agents' runs among every_run ((env, agent) -> runs; the reference agent's too, when it is not
     plotted) and writes OUT.png, OUT.csv, OUT.md and, with an aggregate, OUT_aggregate.csv (across_tasks says
-    what randoms and leave_out_unscaled are); returns OUT.md's lines. The panels and the table's rows go in the order of
-    envs, where given (then any other env with runs, by name), else by name."""
+    what randoms and leave_out_unscaled are); returns OUT.md's lines. The panels and the table's rows go in the
+    order of envs, where given (then any other env with runs, by name), else by name."""
     runs = {key: value for key, value in every_run.items() if key[1] in agents}
     found = sorted({env for env, _ in runs})
     envs = [env for env in envs or [] if env in found] + [env for env in found if env not in (envs or [])]

@@ -106,8 +106,8 @@ def test_plot_across_tasks_needs_two_tasks_the_reference_and_five_seeds_for_an_i
     write_random_returns(randoms, TASKS)
 
     def aggregate(folder, agents=("ppo", "ee_first_exp")):
-        return plot.across_tasks(plot.load_runs([folder]), list(agents), "ppo", plot.random_returns(randoms, list(TASKS)),
-                                 randoms)
+        return plot.across_tasks(plot.load_runs([folder]), list(agents), "ppo",
+                                 plot.random_returns(randoms, list(TASKS)), randoms)
 
     one_task = tmp_path / "one_task"
     write_scores(one_task, ["Hopper-v5"], "ppo", 1.0)

@@ -67,10 +67,9 @@ def test_random_policy_stores_its_return_where_plot_normalises_by_it(tmp_path):
     assert pendulum["command"].startswith("python scripts/random_policy.py --env InvertedPendulum-v5 --episodes 5")
     assert "success_rate" not in pendulum and "success rate" not in made.stdout  # a MuJoCo task has no success rule
     tasks = {**TASKS, "InvertedPendulum-v5": (pendulum["return"], 500.0)}
-    records = tmp_path / "results"
+    records, envs = tmp_path / "results", ["Hopper-v5", "InvertedPendulum-v5"]
     for agent, level in (("ppo", 1.0), ("ee_first_exp", 3.0)):
-        write_scores(records, ["Hopper-v5", "InvertedPendulum-v5"], agent, level, tasks=tasks)
-    envs = ["Hopper-v5", "InvertedPendulum-v5"]
+        write_scores(records, envs, agent, level, tasks=tasks)
     rows, _ = plot.across_tasks(plot.load_runs([records]), ["ppo", "ee_first_exp"], "ppo",
                                 plot.random_returns(randoms, envs), randoms)
     assert rows[1]["agent"] == "ee_first_exp" and rows[1]["estimate"] == pytest.approx(3.0)
