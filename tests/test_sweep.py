@@ -320,13 +320,19 @@ def test_a_run_its_holder_ends_while_the_summary_waits_for_its_lock_counts_as_it
 
 def has_open(process, path, timeout=30):
     """Whether the live process opens path (one of its descriptors points at it) within timeout seconds."""
+    descriptors, target = Path(f"/proc/{process.pid}/fd"), os.path.realpath(path)
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline and process.poll() is None:
         try:
-            if any(os.path.realpath(fd) == str(path) for fd in Path(f"/proc/{process.pid}/fd").iterdir()):
-                return True
+            names = os.listdir(descriptors)
         except FileNotFoundError:  # it ended as we looked
             return False
+        for name in names:
+            try:
+                if os.readlink(descriptors / name) == target:
+                    return True
+            except FileNotFoundError:  # closed as we looked (a $(...)'s pipe): not the process ending
+                continue
         time.sleep(0.002)
     return False
 
